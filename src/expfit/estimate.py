@@ -1,0 +1,753 @@
+"""Initial estimates of shared decay rates and frequencies (paper, Appendix B).
+
+The model fitted by :mod:`expfit` is, for channels ``c = 1..m``,
+
+    x_c(t) = R_c0 + sum_k exp(-sigma_k t) (R_c,2k-1 sin w_k t + R_c,2k cos w_k t),
+
+with ``sigma_k > 0`` and ``0 < w_k < pi/T`` shared by every channel.  The
+nonlinear fit needs starting values for ``(sigma_k, w_k)``; this module gets
+them from the data alone, by linear algebra, following Appendix B.
+
+Paper construction (``method="paper"``, eq. 28-31)
+--------------------------------------------------
+Increments remove the constant ``R_0`` (eq. 28)::
+
+    zbar_k = x_{k+1} - x_k                        (m,)
+
+``j`` of them are stacked into one state vector (eq. 29)::
+
+    z_k = [zbar_k; zbar_{k+1}; ...; zbar_{k+j-1}]   (m j,)
+
+a transition matrix ``D`` with ``z_{k+1} = D z_k`` (eq. 30) is fitted by least
+squares over all ``k``, and its eigenvalues ``lambda`` give (eq. 31)
+
+    s = log(lambda) / T,   sigma = -Re s,   w = Im s.
+
+Here ``D`` is obtained with ``lstsq`` (an orthogonal factorisation, not the
+normal equations, which would square the condition number).  This variant is
+kept so that Table 6 can be reproduced in spirit (``delays=j`` for a
+``j``-time-step model).
+
+Robust construction (``method="hankel"``, the default)
+------------------------------------------------------
+Because the poles are shared, every channel's increment sequence obeys the
+*same* scalar linear recurrence of order ``2K`` (``K`` = number of damped
+sinusoids present): its characteristic polynomial is
+``prod_k (lambda - lambda_k)(lambda - conj(lambda_k))``.  Hence for each
+channel the delay (Hankel) vectors ``h_c,k = [zbar_c,k, ..., zbar_c,k+d-1]``
+satisfy ``h_c,k+1 = A h_c,k`` with one ``d x d`` shift operator ``A`` common
+to all channels.  This is eq. 29-30 with the channel index moved from the
+rows of the state to the columns of the snapshot matrix:
+
+    X  = [H_1[:, :-1], H_2[:, :-1], ..., H_m[:, :-1]]     (d, C)
+    X' = [H_1[:, 1:],  H_2[:, 1:],  ..., H_m[:, 1:] ]     (d, C)
+
+(columns from every channel of every block that shares the step ``T``).
+Compared with eq. 29 this multiplies the number of snapshots by ``m`` instead
+of the state dimension, so the number of delays ``d`` can be taken much larger
+than ``2K`` (which averages noise) and a truncated SVD separates signal from
+noise (Hankel DMD; Arbabi & Mezic 2017, PyDMD's ``HankelDMD``):
+
+    X = U S V^T,   A_r = U_r^T X' V_r S_r^-1,   lambda = eig(A_r),
+
+followed by eq. 31.  The rank ``r`` is the Gavish-Donoho optimal hard
+threshold for an unknown noise level (Gavish & Donoho 2014,
+``tau = omega(beta) * median(S)``, the median taken after the ``2 n_pairs``
+expected signal values so that it lies in the noise bulk), never below a
+relative floor of ``1e-10`` so that noise-free data keep exactly their signal
+subspace.
+
+Prewhitening (``whiten=True``, default): white measurement noise on ``x``
+becomes MA(1) noise on the increments, with covariance ``tridiag(-1, 2, -1)``
+along each delay vector.  Its singular values are then far from flat and the
+Gavish-Donoho threshold keeps many noise directions (observed: rank 10-18
+instead of 6 for 3 pairs).  Both ``X`` and ``X'`` are therefore multiplied on
+the left by ``L^-1`` (``L L^T = tridiag(-1, 2, -1)``).  This is a similarity
+transform of the shift operator, ``L^-1 X' = (L^-1 A L) L^-1 X``, so noise-free
+eigenvalues are unchanged, while the noise becomes white and the SVD weights
+modes by displacement rather than by increment (``L^-1`` is a discrete
+integration).  In tests this both fixed the rank and cut pole errors about
+tenfold at 1% noise.
+
+Total least squares (``tls=True``, default): noise in ``X`` biases the
+least-squares operator towards over-damping (observed: ``sigma`` 40% too large
+on a long, oversampled, noisy record).  Before the reduced operator is formed,
+``X`` and ``X'`` are projected onto the leading ``r`` right singular vectors
+of ``[X; X']`` (TLS-DMD, Hemati, Rowley, Deem & Cattafesta 2017); noise-free
+data already lie in that subspace, so exact eigenvalues are unchanged.
+
+The SVD is taken of the small triangular factor of ``[X^T, X'^T]``,
+accumulated chunk by chunk, so memory stays ``O(d^2)`` however long the
+record is; the singular values are those of ``X`` (``L^-1 X`` when whitened).
+
+Default number of delays: ``d = max(4 n_pairs, min((n - 1) // 2, 400))`` where
+``n`` is the length of the shortest block with that step: a square-ish
+Hankel matrix per channel (best noise averaging), at least twice the
+``2 n_pairs`` poles asked for (head-room for modes the caller did not ask for
+and for the Gavish-Donoho median to sit in the noise), capped so that the
+``O(C d^2)`` factorisation stays cheap (``C = m (n - d)`` snapshots; about 5 s
+for ``m = 16``, ``n = 5000``).  A record sampled much faster than its modes
+needs a delay window ``d T`` of at least half the slowest period; when the
+result shows otherwise a warning suggests decimating (``Y[:, ::q]``, exact for
+this model) or larger ``delays``.
+
+Selection by displacement energy
+--------------------------------
+Only stable complex pairs are candidates (``|lambda| < 1``, one per
+conjugate pair, angle strictly inside ``(0, pi)`` and at least
+``nyquist_margin * pi`` away from ``pi``).  Increments weight a mode by about
+``|lambda - 1|`` (large near Nyquist), so ranking by singular values or by
+increment energy would let a small, fast mode crowd out the slow modes that
+carry the displacement.  Candidates are therefore ranked by their
+contribution to the *original* data: ``Y`` is fitted by linear least squares
+on ``[1, e^{-sigma t} sin wt, e^{-sigma t} cos wt, ...]`` (all candidates, eq.
+2-4) and candidate ``q`` scores
+``sum_blocks T_b sum_c sum_t (R_c,sin q_sin + R_c,cos q_cos)^2`` (a time
+integral, so blocks with a finer step do not dominate).  The ``n_pairs``
+highest scores are returned, ordered by increasing ``w``.
+
+Blocks with different steps are estimated per step and the candidate sets
+merged (poles from different steps within ``merge_tol`` relative distance in
+``s`` are averaged) before the selection.
+
+Samples needed: every block needs ``n >= delays + 2 n_pairs + 1`` samples
+(so each channel alone contributes ``2 n_pairs`` snapshots); with the default
+delays this is ``n >= 6 n_pairs + 1`` at the very least.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = ["Candidates", "InitialEstimate", "initial_estimate"]
+
+FloatArray = NDArray[np.float64]
+
+#: Relative singular-value floor: below this the data are noise-free round-off.
+RANK_FLOOR = 1e-10
+#: Relative tolerance on the sampling step (uniformity and grouping of blocks).
+STEP_RTOL = 1e-6
+#: Upper bound on the default number of delays (cost is O(C d^2)).
+MAX_DEFAULT_DELAYS = 400
+#: Eigenvalues with |lambda| below this decay by 1e6 per sample: not a mode
+#: that a sampled record can identify (typically the null space of ``D``).
+_MIN_MODULUS = 1e-6
+#: Eigenvalues whose angle is below this are treated as real.
+_MIN_ANGLE = 1e-10
+
+
+@dataclass(frozen=True, eq=False)
+class Candidates:
+    """All stable complex pole pairs found, best first.
+
+    Attributes:
+        sigma: (p,) decay rates, ``sigma > 0``.
+        omega: (p,) angular frequencies, ``0 < omega < pi/T``.
+        energy_share: (p,) share of the displacement energy carried by each
+            candidate in a joint least-squares fit of the data (sums to 1).
+        selected: (p,) True for the candidates returned as the estimate.
+    """
+
+    sigma: FloatArray
+    omega: FloatArray
+    energy_share: FloatArray
+    selected: NDArray[np.bool_]
+
+    def __len__(self) -> int:
+        return int(self.sigma.shape[0])
+
+
+@dataclass(frozen=True, eq=False)
+class InitialEstimate:
+    """Result of :func:`initial_estimate`.
+
+    Attributes:
+        sigma: (k,) decay rates ``sigma_k > 0`` of the chosen pairs, ordered by
+            increasing ``omega`` (``k <= n_pairs``; fewer only with a warning).
+        omega: (k,) angular frequencies ``0 < omega_k < pi/T``, increasing.
+        candidates: every stable complex pair found, with its displacement
+            energy share.
+        rank: rank used, one entry per distinct sampling step.
+        delays: number of delays (``d`` for ``"hankel"``, ``j`` for
+            ``"paper"``), one entry per distinct sampling step.
+        singular_values: singular values of the snapshot matrix (``X``, or
+            ``L^-1 X`` when whitened, for ``"hankel"``; ``Z`` of eq. 29 for
+            ``"paper"``), decreasing, one array per step.
+        steps: the distinct sampling steps ``T``, in order of first appearance.
+        method: ``"hankel"`` or ``"paper"``.
+        warnings: human-readable notes (e.g. fewer pairs found than asked).
+    """
+
+    sigma: FloatArray
+    omega: FloatArray
+    candidates: Candidates
+    rank: tuple[int, ...]
+    delays: tuple[int, ...]
+    singular_values: tuple[FloatArray, ...]
+    steps: tuple[float, ...]
+    method: str
+    warnings: tuple[str, ...]
+
+    @property
+    def poles(self) -> NDArray[np.complex128]:
+        """(k,) continuous-time poles ``s = -sigma + i omega`` (eq. 31)."""
+        return -self.sigma + 1j * self.omega
+
+
+@dataclass(frozen=True)
+class _Block:
+    t: FloatArray  # (n,)
+    y: FloatArray  # (m, n)
+    step: float
+    label: str  # "" or "block 2: ", prefixes error messages
+
+
+@dataclass(frozen=True)
+class _GroupResult:
+    sigma: FloatArray
+    omega: FloatArray
+    rank: int
+    delays: int
+    singular_values: FloatArray
+
+
+# --------------------------------------------------------------------------- #
+# validation
+# --------------------------------------------------------------------------- #
+
+
+def _first_nonfinite(a: np.ndarray) -> tuple[tuple[int, ...], str]:
+    idx = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+    v = a[idx]
+    return idx, ("nan" if np.isnan(v) else "inf" if v > 0 else "-inf")
+
+
+def _as_float(a: ArrayLike, name: str, label: str) -> np.ndarray:
+    try:
+        arr = np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{label}{name} must be a real numeric array ({exc})") from None
+    return arr
+
+
+def _validate_block(t_in: ArrayLike, y_in: ArrayLike, label: str) -> _Block:
+    t = _as_float(t_in, "t", label)
+    y = _as_float(y_in, "Y", label)
+    if t.ndim != 1:
+        raise ValueError(f"{label}t must be 1-D of shape (n,), got shape {t.shape}")
+    n = t.shape[0]
+    if y.ndim == 1:
+        y = y[None, :]  # a single channel
+    if y.ndim != 2:
+        raise ValueError(f"{label}Y must be 2-D of shape (m, n), got shape {y.shape}")
+    if y.shape[1] != n:
+        hint = " (did you pass Y transposed?)" if y.shape[0] == n else ""
+        raise ValueError(
+            f"{label}shapes inconsistent: t has shape ({n},) so Y must have shape (m, {n}), "
+            f"got {y.shape}{hint}"
+        )
+    if n < 3:
+        raise ValueError(f"{label}need at least 3 samples to form increments, got {n}")
+    if y.shape[0] < 1:
+        raise ValueError(f"{label}Y has no channels (shape {y.shape})")
+    if not np.all(np.isfinite(t)):
+        (i,), what = _first_nonfinite(t)
+        raise ValueError(f"{label}t[{i}] is {what}")
+    if not np.all(np.isfinite(y)):
+        (c, i), what = _first_nonfinite(y)
+        raise ValueError(f"{label}Y[{c}, {i}] is {what}")
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        k = int(bad[0])
+        raise ValueError(
+            f"{label}t must be strictly increasing: t[{k + 1}] = {t[k + 1]!r} <= t[{k}] = {t[k]!r}"
+        )
+    step = float((t[-1] - t[0]) / (n - 1))
+    dev = np.abs(dt - step)
+    k = int(np.argmax(dev))
+    if dev[k] > STEP_RTOL * step:
+        raise ValueError(
+            f"{label}t is not uniformly sampled: t[{k + 1}] - t[{k}] = {dt[k]!r} differs from "
+            f"the mean step T = {step!r} by more than {STEP_RTOL:g} * T; resample first or "
+            f"pass the uniform pieces as separate blocks"
+        )
+    scale = np.max(np.abs(y), axis=1)
+    const = np.ptp(y, axis=1) <= 16 * np.finfo(np.float64).eps * scale
+    if np.any(const):
+        c = int(np.flatnonzero(const)[0])
+        kind = " (all zero)" if scale[c] == 0 else f" (every sample equals {y[c, 0]!r})"
+        raise ValueError(
+            f"{label}channel {c} is constant{kind}: it carries no information on the poles; "
+            f"drop it before estimating"
+        )
+    return _Block(t=t, y=y, step=step, label=label)
+
+
+def _parse_blocks(t: object, y: object) -> list[_Block]:
+    if y is not None:
+        return [_validate_block(t, y, "")]  # type: ignore[arg-type]
+    if not isinstance(t, Sequence) or isinstance(t, str | bytes) or len(t) == 0:
+        raise ValueError(
+            "Y is missing: pass initial_estimate(t, Y, n_pairs) or a non-empty list of "
+            "blocks initial_estimate([(t_1, Y_1), (t_2, Y_2), ...], n_pairs=...)"
+        )
+    blocks = []
+    for b, item in enumerate(t):
+        if not isinstance(item, Sequence) or len(item) != 2:
+            raise ValueError(
+                f"block {b} must be a pair (t_b, Y_b), got {type(item).__name__} "
+                f"(for a single record pass initial_estimate(t, Y, n_pairs))"
+            )
+        blocks.append(_validate_block(item[0], item[1], f"block {b}: "))
+    return blocks
+
+
+def _group_by_step(blocks: list[_Block]) -> list[list[_Block]]:
+    """Group blocks whose steps agree to STEP_RTOL (same shift operator)."""
+    groups: list[list[_Block]] = []
+    for blk in blocks:
+        for g in groups:
+            if abs(blk.step - g[0].step) <= STEP_RTOL * g[0].step:
+                g.append(blk)
+                break
+        else:
+            groups.append([blk])
+    return groups
+
+
+# --------------------------------------------------------------------------- #
+# pure numerical kernels
+# --------------------------------------------------------------------------- #
+
+
+def gavish_donoho_rank(
+    s: FloatArray,
+    shape: tuple[int, int],
+    n_signal: int = 0,
+    floor: float = RANK_FLOOR,
+) -> int:
+    """Optimal hard-threshold rank for an unknown noise level (Gavish & Donoho 2014).
+
+    Args:
+        s: singular values in decreasing order.
+        shape: shape of the matrix they came from (its aspect ratio matters).
+        n_signal: number of leading values excluded from the median.  The
+            median is meant to sit in the noise bulk; with few singular values
+            (short records, few delays) the full median can be a signal value
+            and the threshold would cut signal.  Excluding the ``2 n_pairs``
+            expected signal values fixes that and barely moves the median when
+            the bulk is large.  They are still subject to the threshold.
+        floor: relative floor; values below ``floor * s[0]`` are never kept.
+
+    Returns:
+        Number of singular values above
+        ``max(omega(beta) median(s[n_signal:]), floor s[0])``.
+    """
+    if s.size == 0 or s[0] <= 0:
+        return 0
+    beta = min(shape) / max(shape)
+    # Cubic approximation of omega(beta) from the paper (error < 0.02).
+    omega = 0.56 * beta**3 - 0.95 * beta**2 + 1.82 * beta + 1.43
+    bulk = s[min(n_signal, s.size - 1) :]
+    tau = max(omega * float(np.median(bulk)), floor * float(s[0]))
+    return int(np.count_nonzero(s > tau))
+
+
+def _stable_pairs(lam: NDArray[np.complex128], step: float, nyquist_margin: float) -> FloatArray:
+    """Eq. 31 on the admissible eigenvalues; returns (p, 2) of (sigma, omega)."""
+    ang = np.angle(lam)
+    mod = np.abs(lam)
+    keep = (
+        (ang > _MIN_ANGLE)  # one per conjugate pair, real eigenvalues out
+        & (ang < math.pi * (1.0 - nyquist_margin))  # at/near Nyquist: w not resolvable
+        & (mod < 1.0)  # stable: sigma > 0
+        & (mod > _MIN_MODULUS)
+    )
+    s = np.log(lam[keep]) / step
+    return np.column_stack([-s.real, s.imag]).reshape(-1, 2)
+
+
+def _whiten(m: FloatArray) -> FloatArray:
+    """Apply ``L^-1`` with ``L L^T = tridiag(-1, 2, -1)`` to the rows of ``m``.
+
+    White measurement noise ``e`` becomes MA(1) noise ``e_{k+1} - e_k`` in the
+    increments, with covariance ``tridiag(-1, 2, -1)`` along a delay vector.
+    Whitening makes the noise singular values flat, as the Gavish-Donoho
+    threshold assumes.  It is a similarity transform of the shift operator
+    (``L^-1 X' = (L^-1 A L) L^-1 X``), so the eigenvalues are unchanged.
+    """
+    d = m.shape[0]
+    # Cholesky of tridiag(-1, 2, -1) in closed form: L[i, i] = sqrt((i+2)/(i+1)).
+    i = np.arange(d, dtype=np.float64)
+    diag = np.sqrt((i + 2.0) / (i + 1.0))
+    sub = -1.0 / diag[:-1]
+    lower = np.zeros((2, d))
+    lower[0] = diag
+    lower[1, :-1] = sub
+    return scipy.linalg.solve_banded((1, 0), lower, m)
+
+
+def _hankel_dmd(
+    rows: list[FloatArray],
+    d: int,
+    rank: int | None,
+    step: float,
+    nyquist_margin: float,
+    whiten: bool,
+    tls: bool,
+    n_signal: int,
+) -> _GroupResult:
+    """Hankel DMD on per-channel increment series sharing one shift operator.
+
+    ``rows`` are 1-D increment series (eq. 28), one per channel and block.
+    The triangular factor of ``[X^T, X'^T]`` is accumulated in chunks so that
+    the (d, C) snapshot matrices are never formed.
+    """
+    target = max(8 * d, 4096)  # snapshot columns per QR update
+    r_fac = np.zeros((0, 2 * d))
+    buf: list[FloatArray] = []
+    nbuf = 0
+    n_cols = 0
+
+    def flush() -> None:
+        nonlocal r_fac, buf, nbuf
+        if buf:
+            r_fac = np.linalg.qr(np.vstack([r_fac, *buf]), mode="r")
+            buf, nbuf = [], 0
+
+    for z in rows:
+        # Rows of `win` are delay vectors h_k (k = 0..len-d); X^T = win[:-1], X'^T = win[1:].
+        win = np.lib.stride_tricks.sliding_window_view(z, d)
+        for a in range(0, win.shape[0] - 1, target):
+            b = min(a + target, win.shape[0] - 1)
+            buf.append(np.hstack([win[a:b], win[a + 1 : b + 1]]))
+            nbuf += b - a
+            n_cols += b - a
+            if nbuf >= target:
+                flush()
+    flush()
+
+    m1, m2 = r_fac[:, :d].T, r_fac[:, d:].T  # X = M1 Q^T, X' = M2 Q^T
+    if whiten:
+        m1, m2 = _whiten(m1), _whiten(m2)
+    # X = U S (Q W)^T with M1 = U S W^T, and X' V = M2 W.
+    u, s, wt = scipy.linalg.svd(m1, full_matrices=False)
+    if rank is None:
+        r = gavish_donoho_rank(s, (d, n_cols), n_signal=n_signal)
+    else:
+        r = min(rank, int(np.count_nonzero(s > 0)))
+    if r == 0:
+        return _GroupResult(np.zeros(0), np.zeros(0), 0, d, s)
+    if tls:
+        # Noise in X biases least-squares DMD towards over-damping.  Projecting
+        # X and X' onto the leading r right singular vectors of [X; X'] makes
+        # the fit total-least-squares (Hemati et al. 2017); noise-free data
+        # already lie in that subspace, so exact eigenvalues are unchanged.
+        _, _, vt_aug = scipy.linalg.svd(np.vstack([m1, m2]), full_matrices=False)
+        proj = vt_aug[:r].T @ vt_aug[:r]
+        m1, m2 = m1 @ proj, m2 @ proj
+        u, s_p, wt = scipy.linalg.svd(m1, full_matrices=False)
+    else:
+        s_p = s
+    a_r = (u[:, :r].T @ m2 @ wt[:r].T) / s_p[:r]  # U_r^T X' V_r S_r^-1
+    lam = scipy.linalg.eigvals(a_r)
+    pairs = _stable_pairs(lam, step, nyquist_margin)
+    return _GroupResult(pairs[:, 0], pairs[:, 1], r, d, s)
+
+
+def _paper_dmd(incs: list[FloatArray], j: int, step: float, nyquist_margin: float) -> _GroupResult:
+    """Literal eq. 29-31: state of all m channels over j delays, D by lstsq.
+
+    ``incs`` are (m, n-1) increment arrays (eq. 28), one per block.
+    """
+    zs, zps = [], []
+    for zb in incs:
+        n_z = zb.shape[1]
+        # eq. 29: z_k = [zbar_k; zbar_{k+1}; ...; zbar_{k+j-1}]
+        state = np.vstack([zb[:, i : n_z - j + 1 + i] for i in range(j)])
+        zs.append(state[:, :-1])
+        zps.append(state[:, 1:])
+    z, zp = np.hstack(zs), np.hstack(zps)
+    # eq. 30 in the least-squares sense: Z^T D^T = Z'^T, by an orthogonal factorisation.
+    dt_, _, rank, s = scipy.linalg.lstsq(z.T, zp.T)
+    lam = scipy.linalg.eigvals(dt_.T)
+    pairs = _stable_pairs(lam, step, nyquist_margin)
+    return _GroupResult(pairs[:, 0], pairs[:, 1], int(rank), j, np.asarray(s, dtype=np.float64))
+
+
+def _merge(groups: list[FloatArray], tol: float) -> FloatArray:
+    """Merge (p_g, 2) candidate sets from different steps: close poles are averaged.
+
+    Only poles from *different* steps are merged: within one step the DMD
+    eigenvalues are distinct estimates and must stay apart.
+    """
+    merged: list[list[FloatArray]] = []  # members, each (sigma, omega)
+    owners: list[set[int]] = []
+    for g, cand in enumerate(groups):
+        for sw in cand:
+            s = complex(-sw[0], sw[1])
+            best, best_dist = -1, math.inf
+            for i, members in enumerate(merged):
+                if g in owners[i]:
+                    continue
+                c = np.mean(members, axis=0)
+                sc = complex(-c[0], c[1])
+                dist = abs(s - sc) / max(abs(s), abs(sc))
+                if dist < best_dist:
+                    best, best_dist = i, dist
+            if best >= 0 and best_dist <= tol:
+                merged[best].append(sw)
+                owners[best].add(g)
+            else:
+                merged.append([sw])
+                owners.append({g})
+    if not merged:
+        return np.zeros((0, 2))
+    return np.array([np.mean(m, axis=0) for m in merged])
+
+
+def displacement_energy(
+    blocks: Sequence[tuple[FloatArray, FloatArray]],
+    sigma: FloatArray,
+    omega: FloatArray,
+) -> FloatArray:
+    """Energy of each pair's contribution in a joint least-squares fit (eq. 2-5).
+
+    Args:
+        blocks: ``(t_b, Y_b)`` with ``t_b`` (n_b,) uniform and ``Y_b`` (m_b, n_b).
+        sigma, omega: (p,) candidate poles.
+
+    Returns:
+        (p,) ``sum_b T_b sum_c sum_t (R_c,sin q_sin(t) + R_c,cos q_cos(t))^2``,
+        where ``R`` solves ``Y_b = R Q_b`` (eq. 4) in the least-squares sense
+        with ``Q_b`` the basis ``[1, e^{-sigma t} sin wt, e^{-sigma t} cos wt, ...]``.
+    """
+    p = sigma.shape[0]
+    energy = np.zeros(p)
+    for t, y in blocks:
+        # Local time: same span per pair (it only rescales the pair), no underflow.
+        tau = t - t[0]
+        step = float(tau[-1] / (tau.shape[0] - 1))
+        env = np.exp(-np.outer(tau, sigma))
+        q = np.empty((tau.shape[0], 1 + 2 * p))
+        q[:, 0] = 1.0
+        q[:, 1::2] = env * np.sin(np.outer(tau, omega))
+        q[:, 2::2] = env * np.cos(np.outer(tau, omega))
+        # Unit columns: lstsq's cutoff is relative, and fast modes have tiny columns.
+        norms = np.linalg.norm(q, axis=0)
+        norms[norms == 0] = 1.0
+        qn = q / norms
+        coef = scipy.linalg.lstsq(qn, y.T)[0]  # (1 + 2p, m)
+        a, b = coef[1::2], coef[2::2]  # (p, m)
+        cross = np.einsum("ti,ti->i", qn[:, 1::2], qn[:, 2::2])  # <sin_q, cos_q>
+        energy += step * np.sum(a**2 + 2 * cross[:, None] * a * b + b**2, axis=1)
+    return energy
+
+
+# --------------------------------------------------------------------------- #
+# public entry point
+# --------------------------------------------------------------------------- #
+
+
+def _check_int(value: object, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value}")
+    return int(value)
+
+
+def initial_estimate(
+    t: ArrayLike | Sequence[tuple[ArrayLike, ArrayLike]],
+    Y: ArrayLike | None = None,  # noqa: N803 - the paper's name for the data matrix
+    n_pairs: int | None = None,
+    *,
+    delays: int | None = None,
+    rank: int | None = None,
+    method: Literal["hankel", "paper"] = "hankel",
+    nyquist_margin: float = 1e-3,
+    merge_tol: float = 0.05,
+    whiten: bool = True,
+    tls: bool = True,
+) -> InitialEstimate:
+    """Estimate shared ``sigma_k``, ``omega_k`` from data (Appendix B, eq. 28-31).
+
+    Args:
+        t: (n,) uniformly spaced sample times, or a non-empty list of blocks
+            ``[(t_b, Y_b), ...]`` (then leave ``Y`` as None), each block on its
+            own uniform grid; blocks may differ in step, length and number of
+            channels but share the poles.
+        Y: (m, n) data, one row per channel (a 1-D array is one channel).
+        n_pairs: number of damped-sinusoid pairs wanted (>= 1).
+        delays: ``"hankel"``: number of delays ``d`` per channel (>= 2 n_pairs;
+            default ``max(4 n_pairs, min((n - 1) // 2, 400))``).  ``"paper"``:
+            the ``j`` of eq. 29 (default ``n_pairs``, as in Table 6).
+        rank: ``"hankel"`` only: SVD truncation rank (default: Gavish-Donoho
+            threshold with relative floor 1e-10).  Needs ``rank >= 2 n_pairs``
+            to return ``n_pairs`` pairs.
+        method: ``"hankel"`` (robust, default) or ``"paper"`` (literal eq. 29-30).
+        nyquist_margin: eigenvalues with angle ``>= pi (1 - nyquist_margin)``
+            are discarded (their frequency is not resolved by the sampling).
+        merge_tol: relative distance in ``s`` below which poles estimated from
+            blocks with different steps are merged.
+        whiten: ``"hankel"`` only: prewhiten the increment snapshots for white
+            measurement noise before the SVD (see module docstring); the
+            reported singular values are then those of ``L^-1 X``.
+        tls: ``"hankel"`` only: total-least-squares DMD (de-biased for noise,
+            see module docstring); False gives plain projected DMD.
+
+    Returns:
+        :class:`InitialEstimate` with ``sigma``, ``omega`` (increasing omega) of
+        the ``n_pairs`` candidates carrying most displacement energy; fewer,
+        with a note in ``warnings``, when fewer stable complex pairs exist.
+
+    Raises:
+        ValueError: for unusable input (non-finite values, non-increasing or
+            non-uniform ``t``, inconsistent shapes, too few samples, constant
+            channels, bad ``n_pairs``/``delays``/``rank``/``method``).
+    """
+    if n_pairs is None:
+        raise ValueError("n_pairs is required")
+    n_pairs = _check_int(n_pairs, "n_pairs", 1)
+    if method not in ("hankel", "paper"):
+        raise ValueError(f"method must be 'hankel' or 'paper', got {method!r}")
+    if delays is not None:
+        delays = _check_int(delays, "delays", 1)
+    if rank is not None:
+        if method == "paper":
+            raise ValueError("rank= applies to method='hankel' only; 'paper' uses full lstsq")
+        rank = _check_int(rank, "rank", 1)
+    if not 0.0 <= nyquist_margin < 1.0:
+        raise ValueError(f"nyquist_margin must be in [0, 1), got {nyquist_margin!r}")
+    if not merge_tol >= 0.0:
+        raise ValueError(f"merge_tol must be >= 0, got {merge_tol!r}")
+
+    blocks = _parse_blocks(t, Y)
+    groups = _group_by_step(blocks)
+    notes: list[str] = []
+
+    results: list[_GroupResult] = []
+    for g in groups:
+        step = g[0].step
+        shortest = min(g, key=lambda b: b.t.shape[0])
+        n_min_have = shortest.t.shape[0]
+        incs = [np.diff(b.y, axis=1) for b in g]  # eq. 28: removes R_0
+        if method == "hankel":
+            if delays is None:
+                d = max(4 * n_pairs, min((n_min_have - 1) // 2, MAX_DEFAULT_DELAYS))
+            else:
+                d = delays
+                if d < 2 * n_pairs:
+                    raise ValueError(
+                        f"delays={d} is too few for n_pairs={n_pairs}: method='hankel' needs "
+                        f"delays >= 2 * n_pairs = {2 * n_pairs}"
+                    )
+        else:
+            d = n_pairs if delays is None else delays
+            m_set = {b.y.shape[0] for b in g}
+            if len(m_set) > 1:
+                raise ValueError(
+                    f"method='paper' stacks all channels into one state (eq. 29): blocks with "
+                    f"step T={step:g} must have the same number of channels, got {sorted(m_set)}"
+                )
+            m = m_set.pop()
+            if m * d < 2 * n_pairs:
+                raise ValueError(
+                    f"method='paper' with {m} channels and delays={d} has a state of dimension "
+                    f"{m * d} < 2 * n_pairs = {2 * n_pairs}; increase delays"
+                )
+        need = d + 2 * n_pairs + 1
+        if n_min_have < need:
+            raise ValueError(
+                f"{shortest.label}need at least {need} samples for n_pairs={n_pairs} with "
+                f"delays={d} (method={method!r}), got {n_min_have}"
+            )
+        if method == "hankel":
+            rows = [row for z in incs for row in z]
+            if rank is not None and rank > d:
+                raise ValueError(f"rank={rank} exceeds the number of delays d={d}")
+            res = _hankel_dmd(rows, d, rank, step, nyquist_margin, whiten, tls, 2 * n_pairs)
+        else:
+            res = _paper_dmd(incs, d, step, nyquist_margin)
+        results.append(res)
+
+    if rank is not None and rank < 2 * n_pairs:
+        notes.append(
+            f"rank={rank} < 2 * n_pairs = {2 * n_pairs}: at most {rank // 2} pairs can be found"
+        )
+
+    cand = _merge([np.column_stack([r.sigma, r.omega]) for r in results], merge_tol)
+    # The shared w must be below every block's Nyquist frequency, or it aliases there.
+    nyq = math.pi / max(g[0].step for g in groups)
+    alias = cand[:, 1] >= nyq * (1.0 - nyquist_margin)
+    if np.any(alias):
+        notes.append(
+            f"dropped {int(alias.sum())} pole pair(s) with omega >= pi/T = {nyq:.6g} rad/s of "
+            f"the coarsest step: they alias in that block"
+        )
+        cand = cand[~alias]
+
+    if cand.shape[0]:
+        energy = displacement_energy([(b.t, b.y) for b in blocks], cand[:, 0], cand[:, 1])
+        total = float(energy.sum())
+        share = energy / total if total > 0 else np.full(energy.shape, 1.0 / energy.size)
+        order = np.argsort(-share, kind="stable")
+        cand, share = cand[order], share[order]
+    else:
+        share = np.zeros(0)
+    k = min(n_pairs, cand.shape[0])
+    selected = np.zeros(cand.shape[0], dtype=bool)
+    selected[:k] = True
+    if k < n_pairs:
+        ranks = ", ".join(str(r.rank) for r in results)
+        notes.append(
+            f"found only {k} stable complex pole pair(s) (0 < omega < pi/T), fewer than "
+            f"n_pairs={n_pairs}; returning {k} (rank used: {ranks}). Pass a larger rank= or "
+            f"delays=, or ask for fewer pairs"
+        )
+    chosen = cand[:k]
+    by_omega = np.argsort(chosen[:, 1], kind="stable")
+    chosen = chosen[by_omega]
+    if method == "hankel" and k:
+        # A delay window much shorter than the slowest period makes its delay
+        # vectors nearly collinear: the mode sinks into the noise (oversampling).
+        w_min = float(chosen[0, 1])
+        for g, res in zip(groups, results, strict=True):
+            window = res.delays * g[0].step
+            if window < math.pi / w_min:
+                notes.append(
+                    f"step T={g[0].step:g}: the delay window d*T = {window:.3g} s is shorter "
+                    f"than half the slowest period ({math.pi / w_min:.3g} s); the record is "
+                    f"oversampled for these modes: decimate it (Y[:, ::q]) or pass larger "
+                    f"delays="
+                )
+
+    def ro(a: np.ndarray) -> np.ndarray:
+        a = np.array(a)
+        a.setflags(write=False)  # frozen result: arrays too
+        return a
+
+    return InitialEstimate(
+        sigma=ro(chosen[:, 0]),
+        omega=ro(chosen[:, 1]),
+        candidates=Candidates(
+            sigma=ro(cand[:, 0]),
+            omega=ro(cand[:, 1]),
+            energy_share=ro(share),
+            selected=ro(selected),
+        ),
+        rank=tuple(r.rank for r in results),
+        delays=tuple(r.delays for r in results),
+        singular_values=tuple(ro(r.singular_values) for r in results),
+        steps=tuple(g[0].step for g in groups),
+        method=method,
+        warnings=tuple(notes),
+    )

@@ -1,0 +1,125 @@
+"""Automatic choice of the number of pairs j (``n_pairs="auto"``).
+
+Criterion, in this order:
+
+1. Fit every order j = 1 .. ``max_pairs`` (each from its own Appendix B
+   estimate); stop early when the estimate finds fewer than j pairs.
+2. An order is *admissible* when its fit converged and raised none of the
+   doubts that mean "more pairs than the data support": a rank-deficient
+   Jacobian, a parameter at a bound, a pair with a standard error above half
+   its value, or two coinciding pairs.
+3. Among admissible orders choose the smallest Bayesian information criterion
+
+       BIC(j) = n ln(RSS_j / n) + k_j ln n,
+
+   with n the number of samples and k_j the number of free parameters
+   (2j nonlinear plus the free linear coefficients after constraints and
+   ties).  BIC is consistent (it finds the true order of a sum of
+   exponentials in noise as n grows) and penalises the linear coefficients,
+   which dominate the parameter count for many channels.  The search stops
+   at an order that fits to round-off (RSS below ``EXACT_RTOL`` of the data
+   energy) or for which the estimate finds fewer than j pairs.
+4. The table of candidates, with RSS, BIC, AIC, the largest channel NRMSE and
+   how many of each order's pairs persist (within 5% in s) into the next
+   order, is kept in ``FitResult.order_selection`` and printed by the report.
+
+On noise-free data of a finite sum of modes the residual collapses at the
+true order and the extra pairs of higher orders are not identifiable
+(rank-deficient or poorly determined), so the true order is chosen.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+EXACT_RTOL = 1e-24
+"""RSS below this fraction of the data energy is an exact fit: higher orders are not tried."""
+DISQUALIFYING = ("rank-deficient", "bound", "poorly determined", "coincide", "did not converge")
+
+
+def _verdict(result) -> str:
+    bad = [w for w in result.warnings if any(key in w for key in DISQUALIFYING)]
+    return "admissible" if not bad else "rejected: " + bad[0].split(":")[0]
+
+
+def _persisting(poles_a: np.ndarray, poles_b: np.ndarray, rtol: float = 0.05) -> int:
+    return (
+        int(sum(np.min(np.abs(poles_b - p) / abs(p)) < rtol for p in poles_a))
+        if poles_b.size
+        else 0
+    )
+
+
+def select_order(blocks, *, max_pairs: int = 8, **options):
+    """Fit j = 1..max_pairs and return the BIC-best admissible fit (see module docstring)."""
+    from expfit.fit import fit_blocks
+
+    if not isinstance(max_pairs, int) or max_pairs < 1:
+        raise ValueError(f"max_pairs must be a positive integer, got {max_pairs!r}")
+    longest = min(t.size for t, _ in blocks)
+    max_pairs = min(max_pairs, (longest - 2) // 2)
+    results, rows = [], []
+    for j in range(1, max_pairs + 1):
+        try:
+            res = fit_blocks(blocks, j, **options)
+        except ValueError as err:  # too many parameters for the record
+            rows.append(
+                dict(
+                    n_pairs=j,
+                    rss=np.nan,
+                    bic=np.nan,
+                    aic=np.nan,
+                    max_nrmse=np.nan,
+                    verdict=f"rejected: {err}",
+                    chosen=False,
+                    persistent=0,
+                )
+            )
+            break
+        n = res.n_observations
+        rss = 2.0 * res.cost
+        k = res.n_parameters
+        with np.errstate(divide="ignore"):
+            loglik = n * np.log(max(rss, 1e-300) / n)
+        rows.append(
+            dict(
+                n_pairs=j,
+                rss=rss,
+                bic=float(loglik + k * np.log(n)),
+                aic=float(loglik + 2 * k),
+                max_nrmse=float(np.max(res.nrmse)),
+                verdict=_verdict(res),
+                chosen=False,
+                persistent=0,
+            )
+        )
+        found = res.info.get("estimate_pairs_found", j)
+        if found < j:  # the estimate ran out of modes: this order only adds spread starts
+            rows[-1]["verdict"] = f"rejected: the Appendix B estimate found only {found} pair(s)"
+        results.append(res)
+        energy = sum(float(np.sum(Y**2)) for _, Y in blocks)
+        if found < j or rss <= EXACT_RTOL * energy:
+            break  # nothing left to explain: higher orders fit round-off
+    for a in range(len(results) - 1):
+        rows[a]["persistent"] = _persisting(results[a].poles, results[a + 1].poles)
+    admissible = [i for i, r in enumerate(rows[: len(results)]) if r["verdict"] == "admissible"]
+    if admissible:
+        best = min(admissible, key=lambda i: rows[i]["bic"])
+        extra = []
+    else:
+        best = 0
+        extra = ["no order was admissible; the order-1 fit is returned"]
+    rows[best]["chosen"] = True
+    chosen = results[best]
+    note = (
+        f"n_pairs='auto' chose j={chosen.n_pairs} by BIC among admissible orders "
+        f"{[rows[i]['n_pairs'] for i in admissible]}"
+    )
+    return dataclasses.replace(
+        chosen,
+        order_selection=tuple(rows),
+        warnings=tuple(extra) + chosen.warnings,
+        info={**chosen.info, "order_selection": note},
+    )

@@ -1,0 +1,203 @@
+"""The fitting problem as arrays: data on one or several time grids, ties, scaling.
+
+:class:`Problem` is a JAX pytree (``data`` leaves, ``structure`` static), so
+the objective, its Jacobian and the solver can be jitted and vmapped over
+datasets of the same structure.
+
+Scaling (why the solver's tolerances mean the same for every unit system):
+the data are divided by their RMS value (``y_scale``) and time is measured in
+units of ``1 / omega_max`` where ``omega_max = pi / T`` is the Nyquist
+frequency of the coarsest grid.  The nonlinear parameters are then O(1) and
+the cost is relative, whether the responses are in metres per newton (1e-5)
+or in millimetres (1e1).
+
+Ties: channels in the same group share one coefficient row (reciprocity
+H_ij = H_ji, lateral symmetry).  On a single grid the least-squares problem of
+a group is that of the group mean (sum_c ||y_c - Q r||^2 = |g| ||y_mean - Q r||^2
++ const), so one QR serves every channel; on several grids each group stacks
+its members' rows and gets its own QR.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import jax
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Static (hashable) description of a problem: shapes and constraint choices."""
+
+    n_pairs: int
+    n_channels: int
+    n_blocks: int
+    n_groups: int
+    group_size: int
+    zero_displacement: bool
+    zero_velocity: bool
+
+    @property
+    def single_grid(self) -> bool:
+        return self.n_blocks == 1
+
+    @property
+    def n_constraints(self) -> int:
+        return int(self.zero_displacement) + int(self.zero_velocity)
+
+    @property
+    def n_free_per_row(self) -> int:
+        """Free linear coefficients per coefficient row: 2j + 1 minus the constraints."""
+        return 2 * self.n_pairs + 1 - self.n_constraints
+
+
+@jax.tree_util.register_pytree_node_class
+@dataclass(frozen=True)
+class Problem:
+    """Arrays of a fitting problem (all in scaled units, see module docstring).
+
+    ``data`` keys:
+        tau: (B, n) scaled sample times per block (padded).
+        mask: (B, n) 1 for a real sample, 0 for padding.
+        y: (m, n) scaled data per channel (zero where padded).
+        block: (m,) block (time grid) of each channel.
+        group: (m,) coefficient group of each channel.
+        members: (U, G) channels of each group (padded with 0, see member_mask).
+        member_mask: (U, G) 1 for a real member.
+        slot: (m,) position of each channel inside its group.
+        group_mean: (U, n) group means (single grid only).
+        group_weight: (U,) sqrt of group sizes (single grid only).
+    ``omega_max`` and ``y_scale`` convert back to physical units.
+    """
+
+    data: dict
+    structure: Structure
+    omega_max: float
+    y_scale: float
+
+    def tree_flatten(self):
+        return (self.data,), (self.structure, self.omega_max, self.y_scale)
+
+    @classmethod
+    def tree_unflatten(cls, aux, children):
+        return cls(children[0], *aux)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of real (unpadded) scalar observations."""
+        counts = np.asarray(self.data["mask"]).sum(axis=1)
+        return int(counts[np.asarray(self.data["block"])].sum())
+
+    def with_data(self, y_physical: np.ndarray) -> Problem:
+        """Same structure and scaling, new data (physical units, (m, n) padded like ``y``)."""
+        y = (
+            np.asarray(y_physical, float)
+            / self.y_scale
+            * np.asarray(self.data["mask"])[np.asarray(self.data["block"])]
+        )
+        data = dict(self.data, y=y)
+        if self.structure.single_grid:
+            data["group_mean"] = _group_means(
+                y, np.asarray(self.data["group"]), self.structure.n_groups
+            )
+        return Problem(data, self.structure, self.omega_max, self.y_scale)
+
+
+def _group_means(y: np.ndarray, group: np.ndarray, n_groups: int) -> np.ndarray:
+    sums = np.zeros((n_groups, y.shape[1]))
+    np.add.at(sums, group, y)
+    return sums / np.bincount(group, minlength=n_groups)[:, None]
+
+
+def build_problem(
+    blocks: Sequence[tuple[np.ndarray, np.ndarray]],
+    n_pairs: int,
+    *,
+    tie_groups: Sequence[Sequence[int]] = (),
+    zero_displacement: bool = False,
+    zero_velocity: bool = False,
+    y_scale: float | None = None,
+) -> Problem:
+    """Assemble a :class:`Problem` from validated blocks ``[(t_b, Y_b), ...]``.
+
+    Channels are numbered consecutively over the blocks.  ``tie_groups`` lists
+    sets of channel numbers that share a coefficient row; every other channel
+    is its own group.
+    """
+    n_max = max(t.size for t, _ in blocks)
+    dts = [float(t[1] - t[0]) for t, _ in blocks]
+    omega_max = float(np.pi / max(dts))
+
+    n_blocks = len(blocks)
+    tau = np.zeros((n_blocks, n_max))
+    mask = np.zeros((n_blocks, n_max))
+    ys, block_of = [], []
+    for b, (t, Y) in enumerate(blocks):
+        tau[b, : t.size] = t * omega_max
+        # Padding times continue the grid so the basis stays bounded there.
+        tau[b, t.size :] = tau[b, t.size - 1] if t.size else 0.0
+        mask[b, : t.size] = 1.0
+        Yp = np.zeros((Y.shape[0], n_max))
+        Yp[:, : t.size] = Y
+        ys.append(Yp)
+        block_of += [b] * Y.shape[0]
+    y = np.concatenate(ys, axis=0)
+    m = y.shape[0]
+    if y_scale is None:
+        real = mask[np.asarray(block_of)] > 0
+        y_scale = float(np.sqrt(np.mean(y[real] ** 2)))
+        if not np.isfinite(y_scale) or y_scale == 0.0:
+            raise ValueError("all data are zero: nothing to fit")
+    y = y / y_scale
+
+    group = -np.ones(m, dtype=int)
+    members: list[list[int]] = []
+    for g in tie_groups:
+        g = [int(c) for c in g]
+        for c in g:
+            if not 0 <= c < m:
+                raise ValueError(f"tie group {g} names channel {c}, but there are {m} channels")
+            if group[c] >= 0:
+                raise ValueError(f"channel {c} is in two tie groups")
+            group[c] = len(members)
+        members.append(g)
+    for c in range(m):
+        if group[c] < 0:
+            group[c] = len(members)
+            members.append([c])
+    n_groups = len(members)
+    group_size = max(len(g) for g in members)
+    member_arr = np.zeros((n_groups, group_size), dtype=int)
+    member_mask = np.zeros((n_groups, group_size))
+    slot = np.zeros(m, dtype=int)
+    for u, g in enumerate(members):
+        member_arr[u, : len(g)] = g
+        member_mask[u, : len(g)] = 1.0
+        for s, c in enumerate(g):
+            slot[c] = s
+
+    structure = Structure(
+        n_pairs=int(n_pairs),
+        n_channels=m,
+        n_blocks=n_blocks,
+        n_groups=n_groups,
+        group_size=group_size,
+        zero_displacement=bool(zero_displacement),
+        zero_velocity=bool(zero_velocity),
+    )
+    data = {
+        "tau": tau,
+        "mask": mask,
+        "y": y,
+        "block": np.asarray(block_of, dtype=int),
+        "group": group,
+        "members": member_arr,
+        "member_mask": member_mask,
+        "slot": slot,
+    }
+    if structure.single_grid:
+        data["group_mean"] = _group_means(y, group, n_groups)
+        data["group_weight"] = np.sqrt(np.bincount(group, minlength=n_groups).astype(float))
+    return Problem(data, structure, omega_max, float(y_scale))

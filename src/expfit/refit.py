@@ -1,0 +1,183 @@
+"""Gradient-based refitting with optax, one dataset or a batch at once.
+
+After a design change or a repeat test the poles move a little; starting
+from the previous fit, a few gradient steps of an optax optimizer on the
+*same* variable-projection objective (:func:`expfit.projection.cost`) find
+the new optimum without a new initial estimate.  L-BFGS with a zoom line
+search (``optax.lbfgs``) is the default: it reaches the Levenberg-Marquardt
+optimum to round-off in a few dozen steps.  Any optax optimizer can be passed
+(``optax.adam(1e-2)``, ...); those without a line search need more steps.
+
+:func:`refit_batch` refits many datasets of identical structure (same grid,
+channels, ties, constraints) in one jitted, ``jax.vmap``-ed call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from expfit._numerics import in_numerics
+from expfit.fit import finish
+from expfit.problem import Problem, build_problem
+from expfit.projection import cost, from_physical, to_physical
+from expfit.result import FitResult
+from expfit.solver import SolverReport
+from expfit.validate import as_blocks, check_blocks
+
+
+@dataclass(frozen=True)
+class GradientRefit:
+    """Settings of a gradient refit.
+
+    Args:
+        optimizer: an optax ``GradientTransformation``; ``None`` means ``optax.lbfgs()``.
+        max_steps: step cap.
+        gtol: stop when the gradient norm falls below ``gtol`` (the cost is
+            on data scaled to unit RMS, so this is unit-free).
+    """
+
+    optimizer: optax.GradientTransformation | None = None
+    max_steps: int = 500
+    gtol: float = 1e-11
+
+
+def _run(x0: jax.Array, problem: Problem, settings: GradientRefit):
+    opt = settings.optimizer if settings.optimizer is not None else optax.lbfgs()
+    value_fn = partial(cost, problem=problem)
+    value_and_grad = optax.value_and_grad_from_state(value_fn)
+
+    def cond(carry):
+        _, _, step, gnorm = carry
+        return (step < settings.max_steps) & (gnorm > settings.gtol)
+
+    def body(carry):
+        x, state, step, _ = carry
+        value, grad = value_and_grad(x, state=state)
+        updates, state = opt.update(grad, state, x, value=value, grad=grad, value_fn=value_fn)
+        x = optax.apply_updates(x, updates)
+        return x, state, step + 1, jnp.linalg.norm(grad)
+
+    init = (x0, opt.init(x0), jnp.asarray(0), jnp.asarray(jnp.inf, x0.dtype))
+    x, _, steps, gnorm = jax.lax.while_loop(cond, body, init)
+    return x, steps, gnorm, value_fn(x0), value_fn(x)
+
+
+@partial(jax.jit, static_argnames=("settings",))
+def _refit_one(x0, problem, settings):
+    return _run(x0, problem, settings)
+
+
+@partial(jax.jit, static_argnames=("settings",))
+def _refit_many(x0, problem, y, group_mean, settings):
+    def one(x0_i, y_i, gm_i):
+        data = dict(problem.data, y=y_i)
+        if gm_i is not None:
+            data["group_mean"] = gm_i
+        return _run(
+            x0_i, Problem(data, problem.structure, problem.omega_max, problem.y_scale), settings
+        )
+
+    return jax.vmap(one)(x0, y, group_mean)
+
+
+def _problem_like(previous: FitResult, blocks) -> Problem:
+    c = previous.constraints
+    return build_problem(
+        blocks,
+        previous.n_pairs,
+        tie_groups=c.get("tie_groups", ()),
+        zero_displacement=c["zero_initial_displacement"],
+        zero_velocity=c["zero_initial_velocity"],
+    )
+
+
+@in_numerics
+def refit(previous: FitResult, t, Y, *, settings: GradientRefit = GradientRefit()) -> FitResult:
+    """Refit ``previous``'s model (order, constraints, ties) to new data ``(t, Y)``.
+
+    Starts from ``previous.sigma, previous.omega`` and takes optax steps on
+    the projected objective; returns a full :class:`FitResult` (statistics
+    and warnings as for :func:`expfit.fit`; ``solver["method"]`` names the
+    optimizer, ``iterations`` counts its steps).
+    """
+    blocks = as_blocks(t, Y)
+    check_blocks(blocks, uniform=False)
+    problem = _problem_like(previous, blocks)
+    if problem.structure.n_channels != previous.n_channels:
+        raise ValueError(
+            f"new data have {problem.structure.n_channels} channels, the previous fit "
+            f"{previous.n_channels}"
+        )
+    x0 = _start(previous, problem)
+    x, steps, gnorm, c0, c1 = _refit_one(x0, problem, settings)
+    converged = bool(gnorm <= settings.gtol)
+    report = SolverReport(
+        x=x,
+        cost=c1,
+        initial_cost=c0,
+        iterations=steps,
+        n_residual=steps,
+        n_jacobian=steps,
+        status=jnp.asarray(3 if converged else 5),
+    )
+    name = type(settings.optimizer).__name__ if settings.optimizer is not None else "lbfgs"
+    return finish(
+        problem, report, previous.sigma, previous.omega, blocks, [], method=f"optax ({name})"
+    )
+
+
+def _start(previous: FitResult, problem: Problem) -> jax.Array:
+    omega = np.minimum(previous.omega, 0.999 * problem.omega_max)
+    return from_physical(jnp.asarray(previous.sigma), jnp.asarray(omega), problem.omega_max)
+
+
+@dataclass(frozen=True)
+class BatchRefit:
+    """Refit of D datasets: (D, j) parameters ordered by omega, (D,) cost (data units)."""
+
+    sigma: np.ndarray
+    omega: np.ndarray
+    cost: np.ndarray
+    steps: np.ndarray
+    converged: np.ndarray
+
+
+@in_numerics
+def refit_batch(
+    previous: FitResult, t, Ys, *, settings: GradientRefit = GradientRefit()
+) -> BatchRefit:
+    """Refit ``previous``'s model to each dataset ``Ys[d]`` (D, m, n) on one grid ``t``.
+
+    One jitted ``jax.vmap`` over the datasets: every dataset starts from the
+    previous fit and runs its own optimizer (steps are counted per dataset).
+    """
+    Ys = np.asarray(Ys, dtype=float)
+    if Ys.ndim != 3:
+        raise ValueError(f"Ys must have shape (datasets, channels, samples), got {Ys.shape}")
+    t = np.asarray(t, dtype=float)
+    check_blocks([(t, Ys[0])], uniform=False)
+    bad = np.argwhere(~np.isfinite(Ys))
+    if bad.size:
+        raise ValueError(f"Ys[{', '.join(map(str, bad[0]))}] is not finite")
+    problem = _problem_like(previous, [(t, Ys[0])])
+    scaled = [problem.with_data(Y) for Y in Ys]
+    y = jnp.stack([p.data["y"] for p in scaled])
+    gm = jnp.stack([p.data["group_mean"] for p in scaled])
+    x0 = jnp.broadcast_to(_start(previous, problem), (Ys.shape[0], 2 * previous.n_pairs))
+    x, steps, gnorm, _, c1 = _refit_many(x0, problem, y, gm, settings)
+    sigma, omega = jax.vmap(lambda v: to_physical(v, problem.omega_max))(x)
+    sigma, omega = np.asarray(sigma), np.asarray(omega)
+    order = np.argsort(omega, axis=1)
+    return BatchRefit(
+        sigma=np.take_along_axis(sigma, order, 1),
+        omega=np.take_along_axis(omega, order, 1),
+        cost=np.asarray(c1) * problem.y_scale**2,
+        steps=np.asarray(steps),
+        converged=np.asarray(gnorm) <= settings.gtol,
+    )

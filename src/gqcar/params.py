@@ -1,0 +1,77 @@
+"""Typed car parameters in SI units (the car TOML of CONTRACT section 2).
+
+The boundary (TOML, CLI) speaks N/mm and N s/mm; everything in here is N/m,
+N s/m and kg.  The conversion happens in exactly one place,
+:func:`gqcar.params.from_mapping` (see ``gqcar.io_toml``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+N_PER_MM = 1e3
+"""1 N/mm in N/m (and 1 N s/mm in N s/m)."""
+
+
+@dataclass(frozen=True)
+class Axles:
+    """A front and a rear value; front applies to FL and FR, rear to RL and RR."""
+
+    front: float
+    rear: float
+
+    def per_corner(self) -> np.ndarray:
+        """The 4 values in corner order FL, FR, RL, RR."""
+        return np.array([self.front, self.front, self.rear, self.rear], dtype=float)
+
+    def scaled(self, front: float = 1.0, rear: float = 1.0) -> Axles:
+        return Axles(self.front * front, self.rear * rear)
+
+
+@dataclass(frozen=True)
+class Suspension:
+    """Spring-dashpot between body point B_i and the wheel (eq. 14): D(s) = K + C s."""
+
+    stiffness_N_per_m: Axles
+    damping_Ns_per_m: Axles
+
+
+@dataclass(frozen=True)
+class Unsprung:
+    """Unsprung mass and tyre (spring-dashpot to the ground) per axle (Table 3)."""
+
+    mass_kg: Axles
+    tyre_stiffness_N_per_m: Axles
+    tyre_damping_Ns_per_m: Axles
+
+
+@dataclass(frozen=True)
+class CarParameters:
+    """Everything the chain H -> Hf -> Hn -> G needs besides the fitted H(s).
+
+    ``test`` is the suspension the step tests were recorded with (D_o),
+    ``suspension`` the new one (D_n), ``unsprung`` the wheels (eq. 19-25).
+    ``extra`` keeps optional tables (e.g. ``{"reduction": {"order": 6}}``).
+    """
+
+    test: Suspension
+    suspension: Suspension
+    unsprung: Unsprung
+    extra: dict = field(default_factory=dict)
+
+    def replace(self, **changes) -> CarParameters:
+        return replace(self, **changes)
+
+
+def paper_baseline() -> CarParameters:
+    """The paper's Table 2 (original -> new suspension) and Table 3 (unsprung) values."""
+    mm = N_PER_MM
+    return CarParameters(
+        test=Suspension(Axles(25.0 * mm, 30.0 * mm), Axles(0.50 * mm, 0.75 * mm)),
+        suspension=Suspension(Axles(23.6 * mm, 34.9 * mm), Axles(0.62 * mm, 0.76 * mm)),
+        unsprung=Unsprung(
+            Axles(45.0, 50.0), Axles(250.0 * mm, 275.0 * mm), Axles(0.05 * mm, 0.06 * mm)
+        ),
+    )

@@ -1,0 +1,127 @@
+"""The 2-DOF quarter car (Appendix D, Table 7) and the wheel-hop estimates (section 10.2)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.signal
+
+from gqcar.params import paper_baseline
+from gqcar.quarter_car import (
+    QuarterCar,
+    modes_of,
+    wheel_hop_eq26_damping,
+    wheel_hop_eq27_hz,
+    wheel_hop_from_poles,
+    wheel_hop_mode,
+)
+
+
+@pytest.mark.parametrize(("mass", "expected"), [(33.75, 14.3), (45.0, 12.4), (56.25, 11.1)])
+def test_table4_eq27(mass, expected):
+    assert wheel_hop_eq27_hz(mass, 250e3, 23.6e3) == pytest.approx(expected, abs=0.05)
+
+
+def test_paper_parameters_and_from_car():
+    q = QuarterCar.paper()
+    assert (q.sprung_mass_kg, q.unsprung_mass_kg) == (137.0, 45.0)
+    assert q.suspension_stiffness_N_per_m == pytest.approx(23.6e3)
+    assert q.tyre_stiffness_N_per_m == pytest.approx(250e3)
+    assert q.suspension_damping_Ns_per_m == pytest.approx(620.0)
+    assert q.tyre_damping_Ns_per_m == pytest.approx(50.0)
+    assert QuarterCar.from_car(paper_baseline(), "FL") == q
+    rl = QuarterCar.from_car(paper_baseline(), "RR", sprung_mass_kg=140.0)
+    assert (rl.unsprung_mass_kg, rl.suspension_stiffness_N_per_m, rl.sprung_mass_kg) == (
+        50.0,
+        pytest.approx(34.9e3),
+        140.0,
+    )
+    assert q.wheel_hop_eq27_hz() == pytest.approx(12.41, abs=0.005)
+    with pytest.raises(ValueError):
+        QuarterCar.from_car(paper_baseline(), "XX")
+
+
+def _hand_tf():
+    """X_s/U and X_u/U from the equations of motion, solved symbolically (Cramer)."""
+    sp = pytest.importorskip("sympy")
+    s, ms, mu, ks, kt, cs, ct = sp.symbols("s m_s m_u k_s k_t c_s c_t")
+    Xs, Xu, U = sp.symbols("X_s X_u U")
+    eqs = [
+        sp.Eq(ms * s**2 * Xs, -ks * (Xs - Xu) - cs * s * (Xs - Xu)),
+        sp.Eq(
+            mu * s**2 * Xu, ks * (Xs - Xu) + cs * s * (Xs - Xu) - kt * (Xu - U) - ct * s * (Xu - U)
+        ),
+    ]
+    sol = sp.solve(eqs, [Xs, Xu], dict=True)[0]
+    q = QuarterCar.paper()
+    vals = {
+        ms: q.sprung_mass_kg,
+        mu: q.unsprung_mass_kg,
+        ks: q.suspension_stiffness_N_per_m,
+        kt: q.tyre_stiffness_N_per_m,
+        cs: q.suspension_damping_Ns_per_m,
+        ct: q.tyre_damping_Ns_per_m,
+    }
+    out = []
+    for X in (Xs, Xu):
+        num, den = sp.fraction(sp.cancel(sp.simplify(sol[X] / U)))
+        out.append(
+            (
+                np.array(sp.Poly(num.subs(vals), s).all_coeffs(), dtype=float),
+                np.array(sp.Poly(den.subs(vals), s).all_coeffs(), dtype=float),
+            )
+        )
+    return out
+
+
+def test_frequency_response_equals_hand_transfer_function():
+    sys = QuarterCar.paper().state_space()
+    (ns, ds), (nu, du) = _hand_tf()
+    s = 2j * np.pi * np.array([0.0, 0.3, 1.0, 2.0, 5.0, 12.4, 30.0, 100.0])
+    G = sys.frequency_response(s)
+    np.testing.assert_allclose(G[:, 0, 0], np.polyval(ns, s) / np.polyval(ds, s), rtol=1e-10)
+    np.testing.assert_allclose(G[:, 1, 0], np.polyval(nu, s) / np.polyval(du, s), rtol=1e-10)
+    # the class's own polynomial form agrees too
+    num_s, num_u, den = QuarterCar.paper().transfer_functions()
+    np.testing.assert_allclose(G[:, 0, 0], np.polyval(num_s, s) / np.polyval(den, s), rtol=1e-10)
+    np.testing.assert_allclose(G[:, 1, 0], np.polyval(num_u, s) / np.polyval(den, s), rtol=1e-10)
+
+
+def test_dc_gain_and_step():
+    q = QuarterCar.paper()
+    sys = q.state_space()
+    np.testing.assert_allclose(sys.dcgain(), [[1.0], [1.0]], rtol=1e-12)
+    np.testing.assert_array_equal(sys.D, 0.0)
+    t = np.linspace(0.0, 6.0, 3001)
+    y = sys.step_response(t)
+    assert y[-1, 0] == pytest.approx(1.0, abs=1e-4)
+    assert y[-1, 1] == pytest.approx(1.0, abs=1e-4)
+    num_s, _, den = q.transfer_functions()
+    _, ys = scipy.signal.step((num_s, den), T=t)
+    np.testing.assert_allclose(y[:, 0], ys, rtol=0, atol=1e-9)
+
+
+def test_modes_and_wheel_hop_of_quarter_car():
+    q = QuarterCar.paper()
+    modes = modes_of(q.state_space())
+    assert len(modes) == 2 and modes[0].frequency_hz < modes[1].frequency_hz
+    hop = wheel_hop_mode(q.state_space())
+    # "slightly lower" than eq. (27), section 10.2
+    assert q.wheel_hop_eq27_hz() - 0.5 < hop.frequency_hz < q.wheel_hop_eq27_hz()
+    zeta26 = wheel_hop_eq26_damping(45.0, 250e3, 23.6e3, 50.0, 620.0)
+    assert hop.damping_ratio == pytest.approx(zeta26, rel=0.1)
+    assert abs(hop.pole) / (2 * np.pi) == pytest.approx(hop.frequency_hz)
+    assert modes[0].frequency_hz == pytest.approx(2.0, abs=0.1)  # body bounce
+
+
+def test_wheel_hop_of_paper_g_red():
+    """Appendix C's G_red: Table 4 reports 11.8 Hz for the baseline."""
+    den = [1, 2.9e1, 6.2e3, 7.6e4, 2.8e6, 1.3e7, 2.5e8]
+    f = wheel_hop_from_poles(np.roots(den))
+    assert f == pytest.approx(11.8, abs=0.05)
+    assert [round(m.frequency_hz, 1) for m in modes_of(np.roots(den))] == [1.9, 2.9, 11.8]
+
+
+def test_wheel_hop_none_in_band():
+    with pytest.raises(ValueError, match="no pole pair"):
+        wheel_hop_from_poles(np.array([-1 + 10j, -1 - 10j, -3.0]))

@@ -1,0 +1,262 @@
+"""H(s) from the modal model (eq. 6-11), its state-space realisation, half assembly (sec. 9).
+
+Expected values come from an independent synthetic mechanical system: a
+laterally symmetric, free-free flexible body (4 body points + hidden DOFs) on
+the test suspension ``Do``; its exact step responses are put in the modal form
+of eq. (1) by eigen-decomposition, which gives an exact ModalModel with
+x(0) = 0 and x'(0) = 0.  ``test_chain.py`` loads the builders from this file.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gqcar.modal import ModalModel
+from gqcar.params import paper_baseline
+from gqcar.receptance import (
+    assemble_from_half,
+    complete_from_half,
+    initial_values,
+    receptance_frequency_response,
+    receptance_state_space,
+)
+
+MIRROR6 = [1, 0, 3, 2, 5, 4]  # lateral mirror of the 6 DOFs (4 body points + 2 hidden)
+S_AXIS = 1j * np.concatenate([[0.0], np.geomspace(0.05, 500.0, 60)])
+S_OFF = np.array([-1.0 + 3.0j, 2.0 + 40.0j, -5.0 - 7.0j, 0.3 + 0.0j])
+
+
+def synthetic_body(seed: int = 0) -> dict:
+    """Laterally symmetric free-free body: M, K_body (3 rigid modes), C_body; E selects B1..B4."""
+    rng = np.random.default_rng(seed)
+    # body points FL FR RL RR and two hidden points (payload / battery), (x, y) in m
+    xy = np.array([[1.2, 0.6], [1.2, -0.6], [-1.3, 0.6], [-1.3, -0.6], [0.3, 0.35], [0.3, -0.35]])
+    n = xy.shape[0]
+    P = np.eye(n)[MIRROR6]
+    rigid = np.column_stack([np.ones(n), xy[:, 0], xy[:, 1]])  # heave, pitch, roll
+    Q, _ = np.linalg.qr(rigid)
+    proj = np.eye(n) - Q @ Q.T
+    G = rng.normal(size=(n, n))
+    K0 = G @ G.T + n * np.eye(n)
+    K0 = K0 + P @ K0 @ P
+    Kb = 2.0e5 * proj @ K0 @ proj / np.abs(K0).max()
+    Kb = 0.5 * (Kb + Kb.T)
+    m = np.array([60.0, 60.0, 60.0, 60.0, 150.0, 150.0])
+    Mc = rng.normal(size=(n, n))
+    Mc = 0.5 * (Mc + Mc.T)
+    Mc = Mc + P @ Mc @ P
+    M = np.diag(m) + 2.0 * Mc / np.abs(Mc).max()
+    Cb = 0.1 * M + 1.5e-3 * Kb
+    E = np.eye(n)[:, :4]
+    return {"M": M, "Kb": Kb, "Cb": Cb, "E": E, "n": n}
+
+
+def with_suspension(body: dict, k: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K, C) of the body on spring-dashpots to ground at B1..B4 (eq. 14)."""
+    E = body["E"]
+    return body["Kb"] + E @ np.diag(k) @ E.T, body["Cb"] + E @ np.diag(c) @ E.T
+
+
+def exact_modal_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, E: np.ndarray) -> ModalModel:
+    """Exact eq. (1) form of the step responses of ``M q'' + C q' + K q = E f`` at E^T q."""
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
+    B = np.vstack([np.zeros((n, 4)), Minv @ E])
+    Cp = np.hstack([E.T, np.zeros((4, n))])
+    lam, V = np.linalg.eig(A)
+    W = np.linalg.inv(V)
+    upper = lam.imag > 0
+    assert np.count_nonzero(upper) == n, "synthetic system must be underdamped"
+    idx = np.flatnonzero(upper)
+    idx = idx[np.argsort(lam[idx].imag)]
+    coef = np.zeros((4, 4, 2 * n + 1))
+    coef[:, :, 0] = (E.T @ np.linalg.solve(K, E)).T
+    for k, i in enumerate(idx):
+        r = np.outer(Cp @ V[:, i], W[i] @ B) / lam[i]  # [point, excited]
+        coef[:, :, 2 * k + 1] = (-2.0 * r.imag).T  # sin
+        coef[:, :, 2 * k + 2] = (2.0 * r.real).T  # cos
+    return ModalModel(
+        sigma=-lam[idx].real,
+        omega=lam[idx].imag,
+        coefficients_m_per_N=coef,
+        zero_initial_displacement=True,
+        zero_initial_velocity=True,
+    )
+
+
+def exact_receptance(M, C, K, E, s) -> np.ndarray:
+    """E^T (K + s C + s^2 M)^-1 E (eq. 9-11, the Schur complement over hidden DOFs)."""
+    return np.stack([E.T @ np.linalg.solve(K + sk * C + sk**2 * M, E) for sk in s])
+
+
+def paper_body_model(seed: int = 0) -> tuple[dict, ModalModel]:
+    car = paper_baseline()
+    body = synthetic_body(seed)
+    K, C = with_suspension(
+        body, car.test.stiffness_N_per_m.per_corner(), car.test.damping_Ns_per_m.per_corner()
+    )
+    return body, exact_modal_model(body["M"], C, K, body["E"])
+
+
+def relative_error(a: np.ndarray, b: np.ndarray) -> float:
+    """max over points of ||a - b|| / ||b|| (max-abs norms per point)."""
+    a = np.asarray(a)
+    b = np.asarray(b)
+    num = np.abs(a - b).reshape(a.shape[0], -1).max(axis=1)
+    den = np.abs(b).reshape(b.shape[0], -1).max(axis=1)
+    return float((num / den).max())
+
+
+def relative_degree_one(model: ModalModel) -> ModalModel:
+    """x(0) = 0 kept, x'(0) != 0: perturb the sine coefficients (they do not touch x(0))."""
+    coef = model.coefficients_m_per_N.copy()
+    delta = np.array(
+        [[2.0, 0.5, -0.3, 0.1], [0.5, 2.0, 0.1, -0.3], [-0.3, 0.1, 1.5, 0.4], [0.1, -0.3, 0.4, 1.5]]
+    )
+    coef[:, :, 1] += 0.05 * np.abs(coef[:, :, 1]).max() * delta
+    return ModalModel(model.sigma, model.omega, coef, zero_initial_displacement=True)
+
+
+def unconstrained(model: ModalModel) -> ModalModel:
+    """x(0) != 0 (as a fit without constraints): perturb R0."""
+    coef = model.coefficients_m_per_N.copy()
+    coef[:, :, 0] += 0.02 * np.abs(coef[:, :, 0]).max() * np.eye(4)
+    return ModalModel(model.sigma, model.omega, coef)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    body, model = paper_body_model()
+    car = paper_baseline()
+    K, C = with_suspension(
+        body, car.test.stiffness_N_per_m.per_corner(), car.test.damping_Ns_per_m.per_corner()
+    )
+    return body, model, K, C
+
+
+def test_exact_model_starts_at_rest(setup):
+    _, model, _, _ = setup
+    x0, v0 = initial_values(model)
+    scale = np.abs(model.coefficients_m_per_N).max()
+    assert np.abs(x0).max() < 1e-12 * scale
+    assert np.abs(v0).max() < 1e-12 * scale * model.omega.max()
+    # the modal form reproduces the static compliance at large t
+    x_inf = model.step_response(np.array([60.0]))[..., 0]
+    np.testing.assert_allclose(x_inf, model.coefficients_m_per_N[:, :, 0], rtol=1e-12, atol=0)
+
+
+def test_frequency_response_equals_exact_receptance(setup):
+    body, model, K, C = setup
+    s = np.concatenate([S_AXIS, S_OFF])
+    H = receptance_frequency_response(model, s)
+    Hx = exact_receptance(body["M"], C, K, body["E"], s)
+    assert H.shape == (s.size, 4, 4)
+    assert relative_error(H, Hx) < 1e-9
+    # reciprocity of the synthetic car (eq. 11)
+    assert relative_error(H, np.swapaxes(H, 1, 2)) < 1e-9
+
+
+def test_transpose_convention():
+    """H[p, e] is the response at p to a force at e: coefficients[e, p] transposed."""
+    coef = np.zeros((4, 4, 3))
+    coef[0, 2, 0] = 1.0  # static response at RL to a force at FL
+    model = ModalModel(np.array([1.0]), np.array([5.0]), coef)
+    H = receptance_frequency_response(model, np.array([1j]))[0]
+    assert H[2, 0] == 1.0 and H[0, 2] == 0.0
+
+
+@pytest.mark.parametrize("rank_rtol", [None, 1e-10])
+def test_state_space_equals_formula_relative_degree_two(setup, rank_rtol):
+    _, model, _, _ = setup
+    ss = receptance_state_space(model, rank_rtol=rank_rtol)
+    assert ss.n_inputs == 4 and ss.n_outputs == 8
+    assert ss.n_states == (8 * model.n_pairs if rank_rtol is None else 2 * model.n_pairs)
+    assert np.all(ss.D == 0.0)
+    s = np.concatenate([S_AXIS, S_OFF])
+    H = receptance_frequency_response(model, s)
+    R = ss.frequency_response(s)
+    assert relative_error(R[:, :4], H) < 1e-9
+    assert relative_error(R[1:, 4:], s[1:, None, None] * H[1:]) < 1e-9
+    assert np.all(np.real(ss.poles()) < 0)
+
+
+def test_state_space_relative_degree_one(setup):
+    _, model, _, _ = setup
+    m1 = relative_degree_one(model)
+    x0, v0 = initial_values(m1)
+    ss = receptance_state_space(m1)
+    assert np.all(ss.D[:4] == 0.0)
+    np.testing.assert_allclose(ss.D[4:], v0, rtol=1e-12, atol=0)
+    assert np.abs(v0).max() > 0
+    s = np.concatenate([S_AXIS[1:], S_OFF])
+    H = receptance_frequency_response(m1, s)
+    R = ss.frequency_response(s)
+    assert relative_error(R[:, :4], H) < 1e-9
+    assert relative_error(R[:, 4:], s[:, None, None] * H) < 1e-9
+
+
+def test_unconstrained_model(setup):
+    _, model, _, _ = setup
+    mu = unconstrained(model)
+    with pytest.raises(ValueError, match="zero_initial_displacement"):
+        receptance_state_space(mu)
+    ss = receptance_state_space(mu, outputs="displacement")
+    x0, _ = initial_values(mu)
+    np.testing.assert_array_equal(ss.D, x0)
+    s = np.concatenate([S_AXIS, S_OFF])
+    assert relative_error(ss.frequency_response(s), receptance_frequency_response(mu, s)) < 1e-9
+
+
+def test_zero_omega_pair_is_a_real_pole():
+    """A pair with omega = 0 is b e^{-sigma t}: H = b s/(s + sigma) (no division by omega)."""
+    coef = np.zeros((4, 4, 3))
+    coef[:, :, 0] = np.eye(4)
+    coef[:, :, 2] = -np.eye(4)  # x(t) = 1 - e^{-2t}
+    model = ModalModel(np.array([2.0]), np.array([0.0]), coef)
+    s = np.array([0.5j, 3.0 + 1.0j])
+    H = receptance_frequency_response(model, s)
+    np.testing.assert_allclose(H[:, 0, 0], 2.0 / (s + 2.0), rtol=1e-14)
+    ss = receptance_state_space(model, outputs="displacement")
+    np.testing.assert_allclose(ss.frequency_response(s), H, rtol=1e-13, atol=1e-15)
+
+
+def test_half_assembly_equals_four_tests():
+    body, model = paper_body_model(seed=3)
+    coef = model.coefficients_m_per_N
+    half = assemble_from_half(
+        model.sigma,
+        model.omega,
+        coef[0],
+        coef[2],
+        zero_initial_displacement=True,
+        zero_initial_velocity=True,
+    )
+    assert half.coefficients_m_per_N.shape == coef.shape
+    scale = np.abs(coef).max()
+    assert np.abs(half.coefficients_m_per_N - coef).max() < 1e-12 * scale
+    # everything downstream is the same
+    s = S_AXIS[1:]
+    assert (
+        relative_error(
+            receptance_frequency_response(half, s), receptance_frequency_response(model, s)
+        )
+        < 1e-12
+    )
+    # rows other than FL and RL are ignored
+    junk = coef.copy()
+    junk[1] = junk[3] = np.nan
+    again = complete_from_half(ModalModel(model.sigma, model.omega, junk, True, True))
+    np.testing.assert_array_equal(again.coefficients_m_per_N, half.coefficients_m_per_N)
+    assert again.zero_initial_displacement and again.zero_initial_velocity
+
+
+def test_half_assembly_pattern():
+    """The exact index pattern of the paper's section 9 Matlab code."""
+    fl = np.arange(4.0)[:, None] + 10.0  # H1(1..4) = 10, 11, 12, 13
+    rl = np.arange(4.0)[:, None] + 20.0  # H3(1..4) = 20 .. 23 (only H3(3), H3(4) used)
+    m = assemble_from_half(np.zeros(0), np.zeros(0), fl, rl)
+    H = m.coefficients_m_per_N[:, :, 0].T  # [point, excited]
+    expected = np.array([[10, 11, 12, 13], [11, 10, 13, 12], [12, 13, 22, 23], [13, 12, 23, 22]])
+    np.testing.assert_array_equal(H, expected)
