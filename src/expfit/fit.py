@@ -20,7 +20,7 @@ from expfit.problem import Problem, build_problem
 from expfit.projection import coefficients, from_physical, physical_residual, residual
 from expfit.result import FitResult
 from expfit.solver import CONVERGED, STATUS_MESSAGES, LevenbergMarquardt, levenberg_marquardt
-from expfit.validate import as_blocks, check_blocks, check_order
+from expfit.validate import as_blocks, check_blocks, check_order, check_tie_groups
 
 POOR_FIT_NRMSE = 0.05
 """A channel whose RMS residual exceeds this fraction of its range is flagged."""
@@ -45,16 +45,6 @@ def _physical_jacobian(sigma, omega, problem: Problem):
         jnp.concatenate([sigma, omega])
     )
     return r, J
-
-
-def default_tie_check(blocks, tie_groups) -> None:
-    m = sum(Y.shape[0] for _, Y in blocks)
-    for g in tie_groups:
-        for c in g:
-            if not 0 <= int(c) < m:
-                raise ValueError(
-                    f"tie group {list(g)} names channel {c}, but there are {m} channels"
-                )
 
 
 @in_numerics
@@ -90,13 +80,25 @@ def fit(
     Returns:
         :class:`FitResult` with ``.sigma`` and ``.omega`` ordered by omega.
     """
+    if not (
+        n_pairs == "auto"
+        if isinstance(n_pairs, str)
+        else isinstance(n_pairs, int | np.integer)
+        and not isinstance(n_pairs, bool)
+        and n_pairs >= 1
+    ):
+        raise ValueError(f"n_pairs must be a positive integer or 'auto', got {n_pairs!r}")
+    if initial is not None and n_pairs == "auto":
+        raise ValueError(
+            "initial=(sigma, omega) fixes the order: it cannot be combined with n_pairs='auto'"
+        )
     blocks = as_blocks(t, Y)
     check_blocks(blocks, uniform=initial is None)
-    default_tie_check(blocks, tie_groups)
+    tie_groups = check_tie_groups(blocks, tie_groups)
     options = dict(
         zero_initial_displacement=zero_initial_displacement,
         zero_initial_velocity=zero_initial_velocity,
-        tie_groups=tuple(tuple(int(c) for c in g) for g in tie_groups),
+        tie_groups=tie_groups,
         solver=solver,
     )
     if isinstance(n_pairs, str):

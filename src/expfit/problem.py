@@ -1,6 +1,6 @@
 """The fitting problem as arrays: data on one or several time grids, ties, scaling.
 
-:class:`Problem` is a JAX pytree (``data`` leaves, ``structure`` static), so
+:class:`Problem` is a JAX pytree (``data`` and the two scales are leaves, ``structure`` static), so
 the objective, its Jacobian and the solver can be jitted and vmapped over
 datasets of the same structure.
 
@@ -58,6 +58,9 @@ class Structure:
 class Problem:
     """Arrays of a fitting problem (all in scaled units, see module docstring).
 
+    A pytree: ``data``, ``omega_max`` and ``y_scale`` are leaves, ``structure``
+    is static, so one compiled solver serves every dataset of a structure.
+
     ``data`` keys:
         tau: (B, n) scaled sample times per block (padded).
         mask: (B, n) 1 for a real sample, 0 for padding.
@@ -77,12 +80,16 @@ class Problem:
     omega_max: float
     y_scale: float
 
+    # omega_max and y_scale are leaves, not static: they change with every
+    # dataset (y_scale is its RMS), and as static data each new dataset of the
+    # same shape would recompile the solver.
     def tree_flatten(self):
-        return (self.data,), (self.structure, self.omega_max, self.y_scale)
+        return (self.data, self.omega_max, self.y_scale), self.structure
 
     @classmethod
     def tree_unflatten(cls, aux, children):
-        return cls(children[0], *aux)
+        data, omega_max, y_scale = children
+        return cls(data, aux, omega_max, y_scale)
 
     @property
     def n_samples(self) -> int:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -27,7 +28,7 @@ from expfit.fit import finish
 from expfit.problem import Problem, build_problem
 from expfit.projection import cost, from_physical, to_physical
 from expfit.result import FitResult
-from expfit.solver import SolverReport
+from expfit.solver import CONVERGED, SolverReport
 from expfit.validate import as_blocks, check_blocks
 
 
@@ -39,33 +40,74 @@ class GradientRefit:
         optimizer: an optax ``GradientTransformation``; ``None`` means ``optax.lbfgs()``.
         max_steps: step cap.
         gtol: stop when the gradient norm falls below ``gtol`` (the cost is
-            on data scaled to unit RMS, so this is unit-free).
+            on data scaled to unit RMS and the parameters are O(1), so this is
+            unit-free); reachable on (nearly) noise-free data.
+        ftol: stop when a step lowers the cost by less than ``ftol`` times the
+            cost.  On noisy data the cost difference of a step near the
+            optimum drowns in round-off long before the gradient reaches
+            ``gtol``; this relative rule is what stops such fits.  At
+            ``ftol = 1e-13`` the parameters are within ~sqrt(ftol * cost /
+            curvature) ~ 1e-8 (relative) of the optimum.
     """
 
     optimizer: optax.GradientTransformation | None = None
     max_steps: int = 500
     gtol: float = 1e-11
+    ftol: float = 1e-13
+
+
+class _Carry(NamedTuple):
+    x: jax.Array
+    state: optax.OptState
+    step: jax.Array
+    done: jax.Array
+    status: jax.Array  # solver status codes of expfit.solver: 1 ftol, 3 gtol, 5 cap
 
 
 def _run(x0: jax.Array, problem: Problem, settings: GradientRefit):
+    """Optax steps on the projected cost until gtol, ftol or the step cap.
+
+    Written to be ``jax.vmap``-ed: under ``vmap`` a while loop runs until its
+    slowest lane stops, and every lane executes every iteration.  A lane that
+    has stopped therefore feeds a *zero* gradient to the optimizer: its
+    search direction is zero, a line search along it is satisfied at the
+    first trial, and the lane costs one evaluation per iteration instead of
+    a full (failing, round-off limited) zoom line search.  Its state is not
+    updated (masked), so the result is that of the lane run alone.
+    """
     opt = settings.optimizer if settings.optimizer is not None else optax.lbfgs()
     value_fn = partial(cost, problem=problem)
     value_and_grad = optax.value_and_grad_from_state(value_fn)
 
-    def cond(carry):
-        _, _, step, gnorm = carry
-        return (step < settings.max_steps) & (gnorm > settings.gtol)
+    def cond(c: _Carry) -> jax.Array:
+        return ~c.done
 
-    def body(carry):
-        x, state, step, _ = carry
-        value, grad = value_and_grad(x, state=state)
-        updates, state = opt.update(grad, state, x, value=value, grad=grad, value_fn=value_fn)
-        x = optax.apply_updates(x, updates)
-        return x, state, step + 1, jnp.linalg.norm(grad)
+    def body(c: _Carry) -> _Carry:
+        value, grad = value_and_grad(c.x, state=c.state)
+        small_grad = optax.tree.norm(grad) <= settings.gtol
+        frozen = c.done | small_grad
+        grad = jax.tree.map(lambda g: jnp.where(frozen, jnp.zeros_like(g), g), grad)
+        updates, state = opt.update(grad, c.state, c.x, value=value, grad=grad, value_fn=value_fn)
+        x = optax.apply_updates(c.x, updates)
+        new_value = optax.tree.get(state, "value", default=None)
+        if new_value is None:
+            # No line search (adam, sgd, ...): the cost may rise on the way,
+            # so only gtol and the step cap stop it.
+            stalled, keep = jnp.asarray(False), frozen
+        else:
+            stalled = value - new_value <= settings.ftol * jnp.abs(value)
+            keep = frozen | (new_value > value)  # a failed line search: keep x
+        step = c.step + jnp.where(frozen, 0, 1)
+        x = jnp.where(keep, c.x, x)
+        state = jax.tree.map(lambda a, b: jnp.where(keep, a, b), c.state, state)
+        capped = step >= settings.max_steps
+        status = jnp.select([small_grad, stalled, capped], [3, 1, 5], default=0)
+        status = jnp.where(c.done, c.status, status)
+        return _Carry(x, state, step, c.done | (status > 0), status)
 
-    init = (x0, opt.init(x0), jnp.asarray(0), jnp.asarray(jnp.inf, x0.dtype))
-    x, _, steps, gnorm = jax.lax.while_loop(cond, body, init)
-    return x, steps, gnorm, value_fn(x0), value_fn(x)
+    init = _Carry(x0, opt.init(x0), jnp.asarray(0), jnp.asarray(False), jnp.asarray(0))
+    final = jax.lax.while_loop(cond, body, init)
+    return final.x, final.step, final.status, value_fn(x0), value_fn(final.x)
 
 
 @partial(jax.jit, static_argnames=("settings",))
@@ -115,8 +157,7 @@ def refit(previous: FitResult, t, Y, *, settings: GradientRefit = GradientRefit(
             f"{previous.n_channels}"
         )
     x0 = _start(previous, problem)
-    x, steps, gnorm, c0, c1 = _refit_one(x0, problem, settings)
-    converged = bool(gnorm <= settings.gtol)
+    x, steps, status, c0, c1 = _refit_one(x0, problem, settings)
     report = SolverReport(
         x=x,
         cost=c1,
@@ -124,7 +165,7 @@ def refit(previous: FitResult, t, Y, *, settings: GradientRefit = GradientRefit(
         iterations=steps,
         n_residual=steps,
         n_jacobian=steps,
-        status=jnp.asarray(3 if converged else 5),
+        status=status,
     )
     name = type(settings.optimizer).__name__ if settings.optimizer is not None else "lbfgs"
     return finish(
@@ -170,7 +211,7 @@ def refit_batch(
     y = jnp.stack([p.data["y"] for p in scaled])
     gm = jnp.stack([p.data["group_mean"] for p in scaled])
     x0 = jnp.broadcast_to(_start(previous, problem), (Ys.shape[0], 2 * previous.n_pairs))
-    x, steps, gnorm, _, c1 = _refit_many(x0, problem, y, gm, settings)
+    x, steps, status, _, c1 = _refit_many(x0, problem, y, gm, settings)
     sigma, omega = jax.vmap(lambda v: to_physical(v, problem.omega_max))(x)
     sigma, omega = np.asarray(sigma), np.asarray(omega)
     order = np.argsort(omega, axis=1)
@@ -179,5 +220,5 @@ def refit_batch(
         omega=np.take_along_axis(omega, order, 1),
         cost=np.asarray(c1) * problem.y_scale**2,
         steps=np.asarray(steps),
-        converged=np.asarray(gnorm) <= settings.gtol,
+        converged=np.isin(np.asarray(status), CONVERGED),
     )

@@ -170,8 +170,8 @@ class FitResult:
                 f"{self.damping_ratio[k]:>7.4f} ± {self.damping_ratio_se[k]:<6.2g}"
             )
         lines.append(
-            f"  NRMSE per channel: max {np.max(self.nrmse):.3g}, median {np.median(self.nrmse):.3g};"
-            f" R² min {np.min(self.r2):.6f}"
+            f"  NRMSE per channel: max {np.max(self.nrmse):.3g}, "
+            f"median {np.median(self.nrmse):.3g}; R² min {np.min(self.r2):.6f}"
         )
         s = self.solver
         lines.append(

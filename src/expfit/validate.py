@@ -104,3 +104,42 @@ def check_order(
             f"fewer samples ({n_obs}) than parameters ({n_params}: {2 * n_pairs} nonlinear + "
             f"{n_free_per_row * n_rows} linear) for n_pairs={n_pairs}"
         )
+
+
+def check_tie_groups(
+    blocks: Sequence[tuple[np.ndarray, np.ndarray]], tie_groups
+) -> tuple[tuple[int, ...], ...]:
+    """Tie groups as tuples of channel numbers: integers in range, each channel at most once.
+
+    Tied channels share one coefficient row, so on one grid they must have the
+    same length; channels of different blocks may be tied (multi-grid ties).
+    """
+    m = sum(Y.shape[0] for _, Y in blocks)
+    if isinstance(tie_groups, str) or not isinstance(tie_groups, Sequence):
+        raise ValueError(
+            f"tie_groups must be a sequence of channel-number sequences, got {tie_groups!r}"
+        )
+    seen: dict[int, int] = {}
+    out = []
+    for k, g in enumerate(tie_groups):
+        if isinstance(g, str) or not isinstance(g, Sequence | np.ndarray) or len(g) < 2:
+            raise ValueError(
+                f"tie group {k} ({g!r}) must be a sequence of at least two channel numbers"
+            )
+        group = []
+        for c in g:
+            if isinstance(c, bool) or not isinstance(c, int | np.integer):
+                raise ValueError(f"tie group {k} ({list(g)!r}) holds {c!r}: not a channel number")
+            c = int(c)
+            if not 0 <= c < m:
+                raise ValueError(
+                    f"tie group {k} ({list(g)!r}) names channel {c}, but there are {m} "
+                    f"channels (0..{m - 1})"
+                )
+            if c in seen:
+                where = "twice" if seen[c] == k else f"also in tie group {seen[c]}"
+                raise ValueError(f"channel {c} of tie group {k} is {where}")
+            seen[c] = k
+            group.append(c)
+        out.append(tuple(group))
+    return tuple(out)

@@ -1,0 +1,87 @@
+"""The paper's Figure 5: step-test data (markers) and the fitted responses (lines).
+
+Displacement per kN of step force in mm (``1e6 * m/N``), time in s; one panel
+per test with its four channels FL, FR, RL, RR.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+import numpy as np
+
+from gqcar.corners import CORNERS
+from gqcar.plots.style import CORNER_COLOURS, savefig, subplots
+
+MM_PER_KN = 1e6
+"""m/N -> mm/kN."""
+MAX_MARKERS = 80
+"""Data markers per channel (denser records are thinned for legibility)."""
+
+
+def _panel(ax, test, curves_t, curves, title: str) -> None:
+    t = np.asarray(test.time_s)
+    step = max(1, int(np.ceil(t.size / MAX_MARKERS)))
+    data = np.asarray(test.receptance_m_per_N) * MM_PER_KN
+    for k, p in enumerate(CORNERS):
+        c = CORNER_COLOURS[p]
+        ax.plot(t[::step], data[k, ::step], "o", color=c, mfc="none", label=f"{p} data")
+        ax.plot(curves_t, curves[k] * MM_PER_KN, "-", color=c, label=f"{p} fit")
+    ax.set_title(title)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("displacement [mm/kN]")
+
+
+def plot_fit(identified, path: str | os.PathLike, tests: Sequence[str] | None = None):
+    """Figure 5 for one fit: per test a panel of the 4 channels, data and fit.
+
+    Args:
+        identified: :class:`gqcar.identify.Identified`.
+        path: image file (written atomically).
+        tests: corners of the tests to draw (default: all fitted tests).
+    """
+    names = tuple(tests) if tests is not None else identified.tests.excited
+    ncols = min(2, len(names))
+    nrows = int(np.ceil(len(names) / ncols))
+    fig, axes = subplots(nrows, ncols)
+    f = identified.fit
+    for ax, e in zip(axes.flat, names, strict=False):
+        test = identified.tests[e]
+        tt = np.linspace(0.0, float(test.time_s[-1]), 600)
+        curves = identified.model.step_response(tt)[CORNERS.index(e)]
+        _panel(ax, test, tt, curves, f"step force at {e} (j = {f.n_pairs})")
+    for ax in list(axes.flat)[len(names) :]:
+        ax.set_visible(False)
+    axes.flat[0].legend(ncol=2, loc="best")
+    fig.suptitle("step-test data (markers) and shared-pole fit (lines)")
+    return savefig(fig, path)
+
+
+def plot_fit_orders(
+    tests,
+    orders: Sequence[int] = (1, 2, 3),
+    path: str | os.PathLike | None = None,
+    corners: Sequence[str] = ("FL", "RL"),
+    constraints: bool = False,
+):
+    """Figure 5 with j = 1, 2, 3: one row per order, one column per test (paper: two tests).
+
+    The fits use the paper's setting (no x(0)/x'(0) constraints, reciprocity).
+    """
+    from gqcar.identify import fit_step_tests
+
+    if path is None:
+        raise ValueError("plot_fit_orders needs a path to write the figure to")
+    corners = [c for c in corners if c in tests.excited]
+    fig, axes = subplots(len(orders), len(corners))
+    for r, j in enumerate(orders):
+        ident = fit_step_tests(tests, j, constraints=constraints)
+        for c, e in enumerate(corners):
+            test = tests[e]
+            tt = np.linspace(0.0, float(test.time_s[-1]), 600)
+            curves = ident.model.step_response(tt)[CORNERS.index(e)]
+            _panel(axes[r, c], test, tt, curves, f"step force at {e}, j = {j}")
+    axes[0, 0].legend(ncol=2, loc="best")
+    fig.suptitle("Figure 5: fitted displacement responses for j = " + ", ".join(map(str, orders)))
+    return savefig(fig, path)

@@ -1,0 +1,601 @@
+"""Parametric studies of the generalized quarter car (paper section 10.1, Figures 12-15).
+
+A study varies parameters of the car TOML (CONTRACT section 2) and reports, for
+the body response ``G_ii`` at one wheel (eq. 25), per variant:
+
+* the resonance frequencies and peak magnitudes of ``|G_ii(j 2 pi f)|``
+  (absolute, m/m; up to :data:`N_PEAKS` local maxima);
+* the unit-step response: overshoot (%), 2 % settling time, steady state
+  (= the DC gain ``-C A^-1 B`` of the full-order ``G_ii``);
+* the wheel-hop frequency from the poles (see *What is reported* below).
+
+Variants
+--------
+``vary`` is a list of ``(key, values)``; ``key`` is a dotted TOML key
+(:data:`gqcar.io_toml.PARAMETER_KEYS`), ``values`` numbers in the TOML's units
+(N/mm, N s/mm, kg) or strings:
+
+* ``"29.5"`` -- an absolute value;
+* ``"+25%"`` / ``"-10%"`` -- a *change* relative to the baseline (x 1.25, x 0.9);
+* ``"75%"`` (no sign) -- a *fraction* of the baseline (x 0.75, as in Table 4).
+
+The variants are the baseline (the car as given, always first, label
+``"baseline"``) followed by the listed values of the key.  With several keys
+the listed values form a **cartesian product** (every combination, baseline
+values not included unless listed); the baseline car is still prepended.
+
+How the variants are computed together
+--------------------------------------
+The per-corner SI parameters of all variants are stacked into ``(N, 4)``
+arrays and one ``jax.jit(jax.vmap(...))`` kernel (float64, CPU) runs, per
+variant: :func:`gqcar.chain.chain_matrices` (the state space of G, eq. 25),
+the eigen-decomposition ``A = V diag(lambda) V^-1`` of its state matrix, and from
+the residues ``r_k = (c V)_k (V^-1 b)_k`` of ``G_ii``
+
+* the frequency response ``G_ii(s) = sum_k r_k / (s - lambda_k)`` on the grid,
+* the exact step response ``y(t) = Re sum_k r_k (e^{lambda_k t} - 1) / lambda_k``
+  (no time stepping),
+* the DC gain ``-c A^-1 b`` (a linear solve, not the residues).
+
+The kernel runs over chunks of :data:`CHUNK` variants (the last chunk is padded,
+so it compiles once) and calls ``progress(done, total)`` after each.
+
+What is reported (the reduction)
+--------------------------------
+* ``wheel_hop_hz``: always, from the **full-order** poles of G: the complex pole
+  whose eigenvector has the largest unsprung participation at the wheel,
+  ``score = |x_u,i| / max_j |x_u,j| * |x_u,i| / (|x_u,i| + |x_i|)`` (``x_u`` are
+  the unsprung-mass states of the chain, ``x_i`` the body point), reported as the
+  undamped natural frequency ``|lambda| / 2 pi`` -- the definition of
+  :meth:`gqcar.reference.ReferenceVehicle.wheel_hop_hz`.
+* ``wheel_hop_reduced_hz``: the wheel-hop pole of the balanced reduced model of
+  ``G_ii`` of order ``order`` (:func:`gqcar.reduction.balred`, 'MatchDC'; the pair
+  nearest the eq. (27) estimate, :func:`gqcar.build.wheel_hop_mode_near`) -- the
+  number ``gqcar build`` reports.  balred is numpy (two Lyapunov solves per
+  variant, ~3 ms), so it runs only when ``reduce=True`` or, with ``reduce="auto"``, for at most
+  :data:`REDUCE_AUTO_MAX` variants; otherwise the column is NaN.
+* Responses, peaks, step features and DC gain are those of the **full-order**
+  ``G_ii`` (exact for the identified model); the reduced model with 'MatchDC'
+  has the same DC gain.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from expfit._numerics import numerics
+from gqcar.chain import BodyMatrices, body_state_space, chain_matrices
+from gqcar.corners import CORNERS, corner_index
+from gqcar.errors import InputError
+from gqcar.io_toml import apply_override, get_value
+from gqcar.modal import ModalModel
+from gqcar.params import CarParameters
+from gqcar.quarter_car import QuarterCar, modes_of
+from gqcar.reduction import balred
+from gqcar.statespace import StateSpace
+
+__all__ = [
+    "CHUNK",
+    "N_PEAKS",
+    "REDUCE_AUTO_MAX",
+    "StudyResult",
+    "Vary",
+    "default_frequency_grid",
+    "default_time_grid",
+    "parse_value",
+    "parse_vary",
+    "resolve_vary",
+    "run_study",
+    "variant_cars",
+]
+
+N_PEAKS = 3
+"""Resonances reported per variant (the paper's G_11 has three: front, rear, wheel hop)."""
+CHUNK = 128
+"""Variants per vmapped kernel call (one compilation; progress after each chunk)."""
+REDUCE_AUTO_MAX = 256
+"""``reduce="auto"``: balred per variant up to this many variants."""
+SETTLING_BAND = 0.02
+"""Settling-time band: |y - y_ss| <= 2 % of |y_ss|."""
+
+Progress = Callable[[int, int], None]
+
+
+# ----------------------------------------------------------------------------- parsing
+
+_NUMBER = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+
+
+@dataclass(frozen=True)
+class Vary:
+    """One ``--vary`` option: a dotted TOML key and its value specs (strings or numbers)."""
+
+    key: str
+    values: tuple[str | float, ...]
+
+    def resolve(self, car: CarParameters) -> tuple[float, ...]:
+        """The values in the TOML's units (percentages taken of ``car``'s value)."""
+        return resolve_vary(car, self.key, self.values)
+
+
+def parse_value(spec: str | float, baseline: float, key: str = "value") -> float:
+    """One value spec in the TOML's units: ``29.5``, ``"+25%"`` (change), ``"75%"`` (fraction).
+
+    Raises:
+        InputError: not a number / percentage (the message names ``key``).
+    """
+    if isinstance(spec, bool):
+        raise InputError(f"{key}: not a number: {spec!r}")
+    if isinstance(spec, int | float):
+        v = float(spec)
+    else:
+        text = str(spec).strip()
+        m = re.fullmatch(rf"({_NUMBER})\s*%", text)
+        if m:
+            p = float(m.group(1))
+            signed = text[0] in "+-"
+            v = baseline * (1.0 + p / 100.0) if signed else baseline * p / 100.0
+        else:
+            try:
+                v = float(text) if re.fullmatch(_NUMBER, text) else math.nan
+            except ValueError:
+                v = math.nan
+            if not math.isfinite(v):
+                raise InputError(
+                    f"{key}: bad value {text!r} (expected a number such as 29.5, "
+                    "a change such as +25% or a fraction of the baseline such as 75%)"
+                )
+    if not math.isfinite(v):
+        raise InputError(f"{key}: not a finite number: {spec!r}")
+    return v
+
+
+def parse_vary(text: str) -> Vary:
+    """``"KEY=V1,V2,..."`` -> :class:`Vary` (values still as strings; see :func:`resolve_vary`).
+
+    >>> parse_vary("suspension.stiffness_N_per_mm.front=+25%,+50%")
+    Vary(key='suspension.stiffness_N_per_mm.front', values=('+25%', '+50%'))
+
+    Raises:
+        InputError: no ``=``, empty key or empty value list.
+    """
+    key, sep, rest = str(text).partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise InputError(
+            f"--vary {text!r}: expected KEY=V1,V2,... (e.g. "
+            "suspension.stiffness_N_per_mm.front=+25%,+50%)"
+        )
+    values = tuple(v.strip() for v in rest.split(","))
+    if not values or any(v == "" for v in values):
+        raise InputError(f"{key}: empty value in --vary {text!r}")
+    return Vary(key, values)
+
+
+def resolve_vary(car: CarParameters, key: str, values: Sequence[str | float]) -> tuple[float, ...]:
+    """Check ``key`` and turn ``values`` into numbers in the TOML's units.
+
+    Raises:
+        InputError: unknown key, unparsable value, or a value the TOML would reject
+            (e.g. a stiffness <= 0), each naming the key.
+    """
+    base = get_value(car, key)  # InputError naming an unknown key
+    out = tuple(parse_value(v, base, key) for v in values)
+    for v in out:
+        apply_override(car, key, v)  # InputError "<key>: must be > 0, got ..."
+    return out
+
+
+def _as_vary_list(vary) -> list[Vary]:
+    if isinstance(vary, Vary | str):
+        vary = [vary]
+    out = []
+    for item in vary:
+        if isinstance(item, Vary):
+            out.append(item)
+        elif isinstance(item, str):
+            out.append(parse_vary(item))
+        else:
+            key, values = item
+            if isinstance(values, str | int | float):
+                values = [values]
+            out.append(Vary(str(key), tuple(values)))
+    keys = [v.key for v in out]
+    dup = {k for k in keys if keys.count(k) > 1}
+    if dup:
+        raise InputError(f"{sorted(dup)[0]}: varied twice (give all its values in one --vary)")
+    return out
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6g}"
+
+
+def variant_cars(
+    car: CarParameters, vary
+) -> tuple[list[CarParameters], list[str], dict[str, np.ndarray]]:
+    """The variants of a study: ``(cars, labels, values)``.
+
+    ``values[key]`` is the (N,) array of each key's value per variant (TOML units).
+    The baseline comes first; then the cartesian product of the listed values.
+    """
+    vlist = _as_vary_list(vary)
+    resolved = [(v.key, v.resolve(car)) for v in vlist]
+    base = {k: get_value(car, k) for k, _ in resolved}
+    cars = [car]
+    labels = ["baseline"]
+    rows = [dict(base)]
+    for combo in itertools.product(*(vals for _, vals in resolved)):
+        c = car
+        parts = []
+        row = {}
+        for (key, _), v in zip(resolved, combo, strict=True):
+            c = apply_override(c, key, v)
+            rel = (v / base[key] - 1.0) * 100.0 if base[key] else math.nan
+            parts.append(f"{key}={_fmt(v)} ({rel:+.4g}%)")
+            row[key] = v
+        cars.append(c)
+        labels.append(", ".join(parts))
+        rows.append(row)
+    values = {k: np.array([r[k] for r in rows]) for k, _ in resolved}
+    return cars, labels, values
+
+
+# ----------------------------------------------------------------------------- grids
+
+
+def default_frequency_grid(n: int = 1200) -> np.ndarray:
+    """0.1 to 100 Hz, log-spaced (the paper's Bode range goes to 100 Hz)."""
+    return np.geomspace(0.1, 100.0, n)
+
+
+def default_time_grid(duration_s: float = 3.0, dt_s: float = 0.002) -> np.ndarray:
+    """0 to 3 s in 2 ms steps (the paper's step plots show 2 s)."""
+    return np.arange(int(round(duration_s / dt_s)) + 1) * dt_s
+
+
+# ----------------------------------------------------------------------------- kernel
+
+
+def _param_arrays(cars: Sequence[CarParameters]) -> np.ndarray:
+    """(N, 7, 4) SI per-corner parameters in :func:`chain_matrices` order."""
+    return np.stack(
+        [
+            np.stack(
+                [
+                    c.test.stiffness_N_per_m.per_corner(),
+                    c.test.damping_Ns_per_m.per_corner(),
+                    c.suspension.stiffness_N_per_m.per_corner(),
+                    c.suspension.damping_Ns_per_m.per_corner(),
+                    c.unsprung.mass_kg.per_corner(),
+                    c.unsprung.tyre_stiffness_N_per_m.per_corner(),
+                    c.unsprung.tyre_damping_Ns_per_m.per_corner(),
+                ]
+            )
+            for c in cars
+        ]
+    )
+
+
+def _one_variant(body, p, i, s, t):
+    """Everything about G_ii of one variant (traced; see module docstring)."""
+    A, B, C, _ = chain_matrices(body, *(p[k] for k in range(7)))
+    nb = A.shape[0] - 8
+    b = jax.lax.dynamic_index_in_dim(B, i, axis=1, keepdims=False)
+    c = jax.lax.dynamic_index_in_dim(C, i, axis=0, keepdims=False)
+    lam, V = jnp.linalg.eig(A)
+    cv = c.astype(complex) @ V
+    wb = jnp.linalg.solve(V, b.astype(complex))
+    r = cv * wb
+    H = jnp.sum(r[None, :] / (s[:, None] - lam[None, :]), axis=1)
+    y = jnp.real(jnp.sum((r / lam)[None, :] * (jnp.exp(t[:, None] * lam[None, :]) - 1.0), axis=1))
+    dc = -(c @ jnp.linalg.solve(A, b))
+    # unsprung participation of each mode at wheel i (x_u states are nb..nb+3)
+    xu = jnp.abs(V[nb : nb + 4, :])
+    xui = jax.lax.dynamic_index_in_dim(xu, i, axis=0, keepdims=False)
+    xi = jnp.abs(cv)
+    score = xui / jnp.maximum(jnp.max(xu, axis=0), 1e-300) * xui / (xui + xi + 1e-300)
+    score = jnp.where(jnp.imag(lam) > 0.0, score, -1.0)
+    return H, y, dc, lam, score, A, b, c
+
+
+@jax.jit
+def _kernel(body, params, i, s, t):
+    return jax.vmap(lambda p: _one_variant(body, p, i, s, t))(params)
+
+
+# ----------------------------------------------------------------------------- features
+
+
+def _peaks(freq_hz: np.ndarray, mag: np.ndarray, n_peaks: int) -> tuple[np.ndarray, np.ndarray]:
+    """Up to ``n_peaks`` largest local maxima of each row of ``mag``, sorted by frequency.
+
+    Each is refined by a parabola through log|G| over log f at the three grid
+    points around it.  NaN where fewer maxima exist.
+    """
+    N = mag.shape[0]
+    lf = np.log(freq_hz)
+    lm = np.log(np.maximum(mag, 1e-300))
+    is_max = (lm[:, 1:-1] > lm[:, :-2]) & (lm[:, 1:-1] >= lm[:, 2:])
+    hz = np.full((N, n_peaks), np.nan)
+    pk = np.full((N, n_peaks), np.nan)
+    for v in range(N):
+        idx = np.flatnonzero(is_max[v]) + 1
+        if idx.size == 0:
+            continue
+        idx = idx[np.argsort(mag[v, idx])[::-1][:n_peaks]]
+        idx = np.sort(idx)
+        y0, y1, y2 = lm[v, idx - 1], lm[v, idx], lm[v, idx + 1]
+        h = lf[idx + 1] - lf[idx]  # log-uniform grid: equal spacing either side
+        den = y0 - 2.0 * y1 + y2
+        off = np.where(den < 0.0, 0.5 * (y0 - y2) / np.where(den < 0, den, -1.0), 0.0)
+        off = np.clip(off, -1.0, 1.0)
+        hz[v, : idx.size] = np.exp(lf[idx] + off * h)
+        pk[v, : idx.size] = np.exp(y1 - 0.25 * (y0 - y2) * off)
+    return hz, pk
+
+
+def _step_features(t: np.ndarray, y: np.ndarray, y_ss: np.ndarray):
+    """Overshoot (% of |y_ss|) and 2 % settling time (s; NaN when not settled in ``t``)."""
+    scale = np.abs(y_ss)[:, None]
+    sgn = np.sign(y_ss)[:, None]
+    overshoot = np.maximum(np.max(sgn * (y - y_ss[:, None]), axis=1), 0.0) / scale[:, 0] * 100.0
+    outside = np.abs(y - y_ss[:, None]) > SETTLING_BAND * scale
+    last = np.where(outside.any(axis=1), t.size - 1 - np.argmax(outside[:, ::-1], axis=1), -1)
+    settle = np.where(last < 0, 0.0, t[np.minimum(last + 1, t.size - 1)])
+    settle = np.where(last >= t.size - 1, np.nan, settle)
+    return overshoot, settle
+
+
+# ----------------------------------------------------------------------------- result
+
+
+@dataclass(frozen=True, eq=False)
+class StudyResult:
+    """Outcome of :func:`run_study`; arrays have the variants along axis 0 (N variants).
+
+    Attributes:
+        labels: (N,) variant names, ``"baseline"`` first.
+        values: key -> (N,) value of each varied key per variant (TOML units).
+        cars: the N :class:`CarParameters`.
+        wheel: the corner i of ``G_ii``.
+        order: reduced-model order used for ``wheel_hop_reduced_hz``.
+        freq_hz: (F,) frequency grid; ``response``: (N, F) complex ``G_ii(j 2 pi f)`` (m/m).
+        t_s: (T,) time grid; ``step``: (N, T) unit-step response (m/m).
+        dc_gain: (N,) steady state of the step (m/m).
+        resonance_hz, peak_magnitude: (N, N_PEAKS) local maxima of |G_ii| (absolute, m/m),
+            sorted by frequency, NaN-padded.
+        overshoot_pct: (N,) ``(max y - y_ss) / |y_ss|`` in %; ``settling_time_s``: (N,) 2 %.
+        wheel_hop_hz: (N,) from the full-order poles (module docstring).
+        wheel_hop_reduced_hz: (N,) from the reduced model's poles, NaN when not reduced.
+        poles: (N, n) full-order poles of G (rad/s).
+        timings_s: wall-clock seconds per phase (``"kernel"``, ``"features"``, ``"reduce"``).
+    """
+
+    labels: list[str]
+    values: dict[str, np.ndarray]
+    cars: list[CarParameters]
+    wheel: str
+    order: int
+    freq_hz: np.ndarray
+    response: np.ndarray
+    t_s: np.ndarray
+    step: np.ndarray
+    dc_gain: np.ndarray
+    resonance_hz: np.ndarray
+    peak_magnitude: np.ndarray
+    overshoot_pct: np.ndarray
+    settling_time_s: np.ndarray
+    wheel_hop_hz: np.ndarray
+    wheel_hop_reduced_hz: np.ndarray
+    poles: np.ndarray
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def columns(self) -> list[str]:
+        cols = ["variant", *self.values]
+        for k in range(self.resonance_hz.shape[1]):
+            cols += [f"resonance_{k + 1}_hz", f"peak_{k + 1}_m_per_m"]
+        return cols + [
+            "overshoot_pct",
+            "settling_time_s",
+            "steady_state_m_per_m",
+            "wheel_hop_hz",
+            "wheel_hop_reduced_hz",
+        ]
+
+    def rows(self) -> list[dict]:
+        """One dict per variant with the :meth:`columns` as keys."""
+        out = []
+        for v in range(len(self)):
+            row: dict = {"variant": self.labels[v]}
+            for key, vals in self.values.items():
+                row[key] = float(vals[v])
+            for k in range(self.resonance_hz.shape[1]):
+                row[f"resonance_{k + 1}_hz"] = float(self.resonance_hz[v, k])
+                row[f"peak_{k + 1}_m_per_m"] = float(self.peak_magnitude[v, k])
+            row["overshoot_pct"] = float(self.overshoot_pct[v])
+            row["settling_time_s"] = float(self.settling_time_s[v])
+            row["steady_state_m_per_m"] = float(self.dc_gain[v])
+            row["wheel_hop_hz"] = float(self.wheel_hop_hz[v])
+            row["wheel_hop_reduced_hz"] = float(self.wheel_hop_reduced_hz[v])
+            out.append(row)
+        return out
+
+    def to_csv(self) -> str:
+        """The per-variant table as CSV text (header = :meth:`columns`; NaN written empty)."""
+        import csv
+        import io
+
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        cols = self.columns()
+        w.writerow(cols)
+        for row in self.rows():
+            w.writerow(
+                [
+                    ""
+                    if isinstance(row[c], float) and math.isnan(row[c])
+                    else (f"{row[c]:.8g}" if isinstance(row[c], float) else row[c])
+                    for c in cols
+                ]
+            )
+        return buf.getvalue()
+
+    def format_table(self, max_rows: int | None = 40) -> str:
+        """A fixed-width table for the terminal (first ``max_rows`` variants)."""
+        head = (
+            f"{'#':>4}  "
+            + "".join(f"{k.split('.')[-2][:10] + '.' + k.split('.')[-1]:>17}" for k in self.values)
+            + "".join(
+                f"{'f' + str(k + 1) + ' Hz':>8}{'|G|' + str(k + 1):>7}"
+                for k in range(self.resonance_hz.shape[1])
+            )
+            + f"{'OS %':>7}{'Ts s':>7}{'y_ss':>8}{'hop Hz':>8}{'hop_r Hz':>9}"
+        )
+        lines = [
+            f"G_{self.wheel}{self.wheel} study, {len(self)} variants "
+            "(|G| absolute m/m; hop: full-order poles, hop_r: reduced order "
+            f"{self.order})",
+            head,
+        ]
+        n = len(self) if max_rows is None else min(len(self), max_rows)
+        for v in range(n):
+            s = f"{v:>4}  " + "".join(f"{vals[v]:>17.6g}" for vals in self.values.values())
+            for k in range(self.resonance_hz.shape[1]):
+                s += f"{self.resonance_hz[v, k]:>8.3f}{self.peak_magnitude[v, k]:>7.3f}"
+            s += (
+                f"{self.overshoot_pct[v]:>7.1f}{self.settling_time_s[v]:>7.3f}"
+                f"{self.dc_gain[v]:>8.4f}{self.wheel_hop_hz[v]:>8.3f}"
+                f"{self.wheel_hop_reduced_hz[v]:>9.3f}"
+            )
+            lines.append(s)
+        if n < len(self):
+            lines.append(f"... {len(self) - n} more variants (see the CSV)")
+        return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------- driver
+
+
+def run_study(
+    model: ModalModel | BodyMatrices,
+    car: CarParameters,
+    vary,
+    order: int = 6,
+    wheel: str = "FL",
+    progress: Progress | None = None,
+    *,
+    freq_hz: np.ndarray | None = None,
+    t_s: np.ndarray | None = None,
+    reduce: bool | str = "auto",
+    n_peaks: int = N_PEAKS,
+) -> StudyResult:
+    """Compute every variant of a parametric study together (module docstring).
+
+    Args:
+        model: the fitted modal model (or its :class:`~gqcar.chain.BodyMatrices`).
+        car: the baseline car parameters.
+        vary: list of ``(key, values)`` pairs, :class:`Vary` objects or ``"KEY=V1,V2"``
+            strings; several keys give the cartesian product of their values.
+        order: reduced-model order for ``wheel_hop_reduced_hz``.
+        wheel: the corner of ``G_ii`` (FL, FR, RL, RR).
+        progress: ``progress(done, total)`` after each chunk of variants (and each
+            reduction), e.g. to print to stderr.
+        freq_hz, t_s: grids (defaults :func:`default_frequency_grid`,
+            :func:`default_time_grid`; ``t_s`` must start at 0).
+        reduce: ``True``, ``False`` or ``"auto"`` (<= :data:`REDUCE_AUTO_MAX` variants).
+
+    Raises:
+        InputError: unknown key, bad value, bad wheel.
+        ValueError: the model cannot give a proper state-space chain (fit without constraints).
+    """
+    if wheel not in CORNERS:
+        raise InputError(f"--wheel {wheel!r}: expected one of {', '.join(CORNERS)}")
+    i = corner_index(wheel)
+    cars, labels, values = variant_cars(car, vary)
+    freq_hz = default_frequency_grid() if freq_hz is None else np.asarray(freq_hz, float)
+    t_s = default_time_grid() if t_s is None else np.asarray(t_s, float)
+    N = len(cars)
+    do_reduce = (N <= REDUCE_AUTO_MAX) if reduce == "auto" else bool(reduce)
+    total = N * (2 if do_reduce else 1)
+    timings: dict[str, float] = {}
+
+    t0 = time.perf_counter()
+    with numerics():
+        body = model if isinstance(model, BodyMatrices) else body_state_space(model)
+        body_j = tuple(jnp.asarray(m) for m in body)
+        P = _param_arrays(cars)
+        s = jnp.asarray(2j * np.pi * freq_hz)
+        tj = jnp.asarray(t_s)
+        chunk = min(CHUNK, N)
+        outs = []
+        for start in range(0, N, chunk):
+            block = P[start : start + chunk]
+            n_real = block.shape[0]
+            if n_real < chunk:  # pad: one compiled shape
+                block = np.concatenate([block, np.repeat(block[-1:], chunk - n_real, axis=0)])
+            res = _kernel(body_j, jnp.asarray(block), i, s, tj)
+            outs.append([np.asarray(x)[:n_real] for x in res])
+            if progress is not None:
+                progress(start + n_real, total)
+    H, y, dc, lam, score, A, b, c = (np.concatenate(parts) for parts in zip(*outs, strict=True))
+    timings["kernel"] = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    hz, pk = _peaks(freq_hz, np.abs(H), n_peaks)
+    overshoot, settle = _step_features(t_s, y, dc)
+    best = np.argmax(score, axis=1)
+    hop = np.abs(lam[np.arange(N), best]) / (2.0 * np.pi)
+    timings["features"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    hop_r = np.full(N, np.nan)
+    if do_reduce:
+        from gqcar.build import wheel_hop_mode_near
+
+        for v in range(N):
+            g = StateSpace(A[v], b[v][:, None], c[v][None, :], np.zeros((1, 1)))
+            try:
+                modes = modes_of(balred(g, order).reduced.poles())
+                hop_r[v] = wheel_hop_mode_near(
+                    modes, QuarterCar.from_car(cars[v], wheel).wheel_hop_eq27_hz()
+                ).frequency_hz
+            except ValueError:
+                pass  # no wheel-hop pair in the reduced model: NaN
+            if progress is not None:
+                progress(N + v + 1, total)
+    timings["reduce"] = time.perf_counter() - t2
+    timings["total"] = time.perf_counter() - t0
+
+    return StudyResult(
+        labels=labels,
+        values=values,
+        cars=cars,
+        wheel=wheel,
+        order=int(order),
+        freq_hz=freq_hz,
+        response=H,
+        t_s=t_s,
+        step=y,
+        dc_gain=dc,
+        resonance_hz=hz,
+        peak_magnitude=pk,
+        overshoot_pct=overshoot,
+        settling_time_s=settle,
+        wheel_hop_hz=hop,
+        wheel_hop_reduced_hz=hop_r,
+        poles=lam,
+        timings_s=timings,
+    )

@@ -1,0 +1,205 @@
+"""Errors of the generalized (and the classic) quarter car against a reference vehicle.
+
+The reference vehicle (:mod:`gqcar.reference`) knows its exact full-car G(s)
+(FE frame + rigid bodies + suspension + unsprung masses + tyres).  For a model
+built from its step tests (:func:`gqcar.build.build`) this module measures, on
+the G_ii of one wheel:
+
+* ``max_rel_error``: ``max_f |G_model - G_exact| / max_f |G_exact|`` over
+  :data:`BAND_HZ` (0.1-25 Hz) -- the issue's 3% criterion;
+* ``dc_gain_rel_error``: ``|G_model(0) - G_exact(0)| / |G_exact(0)|``;
+* ``wheel_hop_rel_error`` against :meth:`ReferenceVehicle.wheel_hop_hz`;
+* ``body_band_error`` / ``hop_band_error``: the *local* relative error in
+  0.5-4 Hz and 8-16 Hz, normalised by the band's own peak,
+  ``max_band |G_model - G_exact| / max_band |G_exact|``; the pointwise
+  ``max_band |G_model - G_exact| / |G_exact|`` is in ``*_pointwise`` (it is
+  dominated by the antiresonance of G_11 near the wheel hop, where |G_exact|
+  is nearly zero, so it is not a useful accuracy figure there).
+
+:func:`compare_build` gives these for the reduced model, for the full-order G_ii
+of the chain (what the fit alone achieves), and for the classic 2-DOF quarter
+car (which cannot reach them: its DC gain is 1 and it has no other-wheel or frame
+effects -- the point of the paper).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from gqcar.corners import corner_index
+
+BAND_HZ = (0.1, 25.0)
+BODY_BAND_HZ = (0.5, 4.0)
+HOP_BAND_HZ = (8.0, 16.0)
+N_FREQ = 1200
+
+
+@dataclass(frozen=True)
+class Errors:
+    """Relative errors (fractions, not %) of one model's G_ii against the exact one."""
+
+    max_rel_error: float
+    dc_gain_rel_error: float
+    wheel_hop_rel_error: float | None
+    body_band_error: float
+    hop_band_error: float
+    body_band_pointwise: float
+    hop_band_pointwise: float
+    worst_frequency_hz: float
+    dc_gain: float
+    wheel_hop_hz: float | None
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def row(self) -> str:
+        hop = (
+            "   n/a "
+            if self.wheel_hop_rel_error is None
+            else f"{100 * self.wheel_hop_rel_error:6.2f}%"
+        )
+        return (
+            f"{100 * self.max_rel_error:7.2f}% @{self.worst_frequency_hz:5.1f} Hz"
+            f" {100 * self.dc_gain_rel_error:7.3f}% {hop}"
+            f" {100 * self.body_band_error:7.2f}% {100 * self.hop_band_error:7.2f}%"
+        )
+
+
+HEADER = "model                  max|err|/max|G|     DC err   hop err    0.5-4 Hz  8-16 Hz"
+
+
+def frequency_grid(band_hz=BAND_HZ, n: int = N_FREQ) -> np.ndarray:
+    """Log-spaced frequencies in Hz over ``band_hz`` plus both band edges of the local bands."""
+    f = np.geomspace(band_hz[0], band_hz[1], n)
+    return np.unique(np.concatenate([f, BODY_BAND_HZ, HOP_BAND_HZ]))
+
+
+def errors(
+    f_hz: np.ndarray,
+    G_model: np.ndarray,
+    G_exact: np.ndarray,
+    dc_model: float,
+    dc_exact: float,
+    hop_model_hz: float | None,
+    hop_exact_hz: float,
+    band_hz=BAND_HZ,
+) -> Errors:
+    """The error numbers from sampled responses (module docstring)."""
+    f = np.asarray(f_hz, float)
+    err = np.abs(np.asarray(G_model) - np.asarray(G_exact))
+    mag = np.abs(G_exact)
+    inb = (f >= band_hz[0]) & (f <= band_hz[1])
+    k = int(np.argmax(np.where(inb, err, -1.0)))
+
+    def local(b):
+        m = (f >= b[0]) & (f <= b[1])
+        return float(np.max(err[m]) / np.max(mag[m]))
+
+    def pointwise(b):
+        m = (f >= b[0]) & (f <= b[1])
+        return float(np.max(err[m] / mag[m]))
+
+    return Errors(
+        max_rel_error=float(err[k] / np.max(mag[inb])),
+        dc_gain_rel_error=float(abs(dc_model - dc_exact) / abs(dc_exact)),
+        wheel_hop_rel_error=None
+        if hop_model_hz is None
+        else float(abs(hop_model_hz - hop_exact_hz) / hop_exact_hz),
+        body_band_error=local(BODY_BAND_HZ),
+        hop_band_error=local(HOP_BAND_HZ),
+        body_band_pointwise=pointwise(BODY_BAND_HZ),
+        hop_band_pointwise=pointwise(HOP_BAND_HZ),
+        worst_frequency_hz=float(f[k]),
+        dc_gain=float(dc_model),
+        wheel_hop_hz=None if hop_model_hz is None else float(hop_model_hz),
+    )
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Errors of the reduced model, the full-order chain, and the classic quarter car."""
+
+    wheel: str
+    reference_dc_gain: float
+    reference_wheel_hop_hz: float
+    reduced: Errors
+    full: Errors
+    quarter_car: Errors
+
+    def to_dict(self) -> dict:
+        return {
+            "wheel": self.wheel,
+            "band_hz": list(BAND_HZ),
+            "body_band_hz": list(BODY_BAND_HZ),
+            "hop_band_hz": list(HOP_BAND_HZ),
+            "reference_dc_gain": self.reference_dc_gain,
+            "reference_wheel_hop_hz": self.reference_wheel_hop_hz,
+            "reduced": self.reduced.to_dict(),
+            "full_order_chain": self.full.to_dict(),
+            "quarter_car": self.quarter_car.to_dict(),
+        }
+
+    def table(self, label: str = "") -> str:
+        pre = f"{label} " if label else ""
+        return "\n".join(
+            [
+                HEADER,
+                f"{(pre + 'G_red').ljust(22)} {self.reduced.row()}",
+                f"{(pre + 'G full order').ljust(22)} {self.full.row()}",
+                f"{'classic quarter car'.ljust(22)} {self.quarter_car.row()}",
+                f"reference: DC gain {self.reference_dc_gain:.5f}, "
+                f"wheel hop {self.reference_wheel_hop_hz:.3f} Hz",
+            ]
+        )
+
+
+def compare_build(result, reference, f_hz: np.ndarray | None = None) -> Comparison:
+    """Compare a :class:`gqcar.build.BuildResult` with the reference vehicle's exact G_ii.
+
+    ``reference``: a :class:`gqcar.reference.ReferenceVehicle` (its test suspension
+    must be ``result.car.test`` for the comparison to mean anything).
+    """
+    from gqcar.quarter_car import wheel_hop_from_poles
+
+    f = frequency_grid() if f_hz is None else np.asarray(f_hz, float)
+    i = corner_index(result.wheel)
+    s = 2j * np.pi * f
+    exact = reference.ground_to_body(s, result.car)[:, i, i]
+    dc_exact = float(np.real(reference.ground_to_body(np.array([0.0]), result.car)[0, i, i]))
+    hop_exact = float(reference.wheel_hop_hz(result.car, result.wheel))
+    resp = result.frequency_response(f)
+    qc = result.quarter_car_ss
+    try:
+        hop_full = None
+        from gqcar.build import wheel_hop_mode_near
+        from gqcar.quarter_car import modes_of
+
+        hop_full = wheel_hop_mode_near(modes_of(result.G_ii), result.wheel_hop_eq27_hz).frequency_hz
+    except ValueError:
+        pass
+    return Comparison(
+        wheel=result.wheel,
+        reference_dc_gain=dc_exact,
+        reference_wheel_hop_hz=hop_exact,
+        reduced=errors(
+            f,
+            resp["reduced"],
+            exact,
+            result.dc_gain_reduced,
+            dc_exact,
+            result.wheel_hop_hz,
+            hop_exact,
+        ),
+        full=errors(f, resp["full"], exact, result.dc_gain, dc_exact, hop_full, hop_exact),
+        quarter_car=errors(
+            f,
+            resp["quarter_car"],
+            exact,
+            float(qc.dcgain()[0, 0]),
+            dc_exact,
+            wheel_hop_from_poles(qc),
+            hop_exact,
+        ),
+    )

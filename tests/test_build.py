@@ -1,0 +1,163 @@
+"""gqcar.build: chain + reduction + wheel hop + quarter car in one call; RESULT.json fields.
+
+Uses the exact modal model of the synthetic body of ``test_receptance.py`` (no fit,
+so these tests are fast); the fitted reference vehicle is in ``test_validation.py``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gqcar.build import BuildResult, build, frequency_domain_g_ii, poly_text
+from gqcar.chain import chain_frequency_response
+from gqcar.params import paper_baseline
+from gqcar.quarter_car import QuarterCar, wheel_hop_eq27_hz
+
+_spec = importlib.util.spec_from_file_location(
+    "_synthetic_car_b", Path(__file__).with_name("test_receptance.py")
+)
+syn = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(syn)
+
+CONTRACT_FIELDS = (
+    "dc_gain",
+    "reduced",
+    "wheel_hop_hz",
+    "wheel_hop_eq27_hz",
+    "full_order",
+    "hankel_singular_values",
+)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    _, model = syn.paper_body_model(seed=1)
+    car = paper_baseline()
+    return model, car, build(model, car)
+
+
+def test_build_fields_consistent(setup):
+    model, car, r = setup
+    assert isinstance(r, BuildResult)
+    assert r.full_order == r.G.n_states == r.G_ii.n_states
+    assert r.G.n_inputs == r.G.n_outputs == 4
+    assert r.order == r.reduced.n_states == 6
+    assert np.all(np.diff(r.hsv) <= 0)
+    # the full G_ii equals the pointwise frequency-domain chain (eq. 16-25)
+    f = np.geomspace(0.1, 50, 40)
+    fd = chain_frequency_response(model, car, 2j * np.pi * f)[:, 0, 0]
+    np.testing.assert_allclose(r.frequency_response(f)["full"], fd, rtol=1e-9, atol=0)
+    np.testing.assert_allclose(frequency_domain_g_ii(model, car, f), fd, rtol=1e-12)
+    # tf coefficients reproduce the reduced model
+    num, den = r.num, r.den
+    s = 2j * np.pi * f
+    np.testing.assert_allclose(
+        np.polyval(num, s) / np.polyval(den, s), r.frequency_response(f)["reduced"], rtol=1e-8
+    )
+    assert den[0] == pytest.approx(1.0)
+    assert num.size == den.size == 7
+
+
+def test_matchdc_preserves_dc_gain(setup):
+    _, _, r = setup
+    assert r.dc_gain_reduced == pytest.approx(r.dc_gain, rel=1e-9)
+    assert r.num[-1] / r.den[-1] == pytest.approx(r.dc_gain, rel=1e-9)
+    assert r.D_red != 0.0  # singular perturbation of a strictly proper G: D_red != 0
+    assert r.reduced.D[0, 0] == r.D_red  # proper="keep"
+
+
+def test_proper_drop_is_the_paper_edit(setup):
+    model, car, r = setup
+    d = build(model, car, proper="drop")
+    assert d.reduced.D[0, 0] == 0.0 and d.num[0] == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(d.num[1:], r.num[1:], rtol=1e-6)
+    np.testing.assert_allclose(d.den, r.den, rtol=1e-9)
+    assert d.dc_gain_reduced == pytest.approx(r.dc_gain, rel=1e-9)
+    assert d.to_result_json()["reduced"]["proper"] == "drop"
+
+
+def test_truncate_and_wheel(setup):
+    model, car, _ = setup
+    t = build(model, car, method="truncate", wheel="RL", order=4)
+    assert t.wheel == "RL" and t.order == 4 and t.reduced.D[0, 0] == 0.0
+    assert t.wheel_hop_eq27_hz == pytest.approx(wheel_hop_eq27_hz(50.0, 275e3, 34.9e3))
+    assert t.quarter_car.unsprung_mass_kg == 50.0
+
+
+def test_result_json(setup, tmp_path):
+    _, _, r = setup
+    doc = r.to_result_json()
+    for k in CONTRACT_FIELDS:
+        assert k in doc, k
+    doc = json.loads(json.dumps(doc))  # JSON-serialisable
+    assert doc["dc_gain"] == r.dc_gain
+    assert doc["reduced"]["num"] == list(r.num) and doc["reduced"]["den"] == list(r.den)
+    assert doc["wheel_hop_hz"] == r.wheel_hop_hz
+    assert doc["wheel_hop_eq27_hz"] == r.wheel_hop_eq27_hz
+    assert doc["full_order"] == r.full_order
+    assert doc["hankel_singular_values"] == list(r.hsv)
+    assert 5.0 < doc["wheel_hop_hz"] < 30.0
+
+
+def test_summary_and_appendix_c_form(setup):
+    _, _, r = setup
+    text = r.summary()
+    for piece in ("full order", "DC gain", "Hz", "zeta", "eq. (27)", "G_red(s) = ("):
+        assert piece in text
+    # Appendix C's printed form of the paper's G_red
+    num = [8.3e-3, 1.1, 2.1e2, 2.6e4, 1.1e6, 8.9e6, 1.9e8]
+    assert poly_text(num) == "8.3e-3s^6 + 1.1s^5 + 2.1e2s^4 + 2.6e4s^3 + 1.1e6s^2 + 8.9e6s + 1.9e8"
+    assert poly_text([1.0, 29.0, 6.2e3]) == "s^2 + 29s + 6.2e3"
+
+
+def test_table4_eq27():
+    # Table 4, eq. (27): K_t = 250 N/mm, K_f^n = 23.6 N/mm
+    for m, hz in ((33.75, 14.3), (45.0, 12.4), (56.25, 11.1)):
+        assert wheel_hop_eq27_hz(m, 250e3, 23.6e3) == pytest.approx(hz, abs=0.05)
+    car = paper_baseline()
+    assert QuarterCar.from_car(car).wheel_hop_eq27_hz() == pytest.approx(12.4, abs=0.05)
+
+
+def test_unconstrained_fit_refused_with_remedy(setup):
+    model, car, _ = setup
+    bad = syn.unconstrained(model)
+    with pytest.raises(ValueError, match="constraints"):
+        build(bad, car)
+    # the frequency-domain chain stays available
+    g = frequency_domain_g_ii(bad, car, [1.0, 10.0])
+    assert np.all(np.isfinite(g))
+
+
+@pytest.mark.parametrize(
+    "kw", [{"wheel": "XX"}, {"proper": "maybe"}, {"method": "foo"}, {"order": 0}]
+)
+def test_bad_arguments(setup, kw):
+    model, car, _ = setup
+    with pytest.raises(ValueError):
+        build(model, car, **kw)
+
+
+def test_figures(setup, tmp_path):
+    from gqcar.plots.response import plot_orders, plot_variants
+
+    _, _, r = setup
+    f = np.geomspace(0.1, 100, 50)
+    t = np.linspace(0, 2, 50)
+    fr, st = r.frequency_response(f), r.step_response(t)
+    p = plot_variants(
+        f,
+        {"a": fr["full"], "b": fr["reduced"]},
+        t,
+        {"a": st["full"]},
+        tmp_path / "v.png",
+        "variants",
+    )
+    assert p.exists() and p.stat().st_size > 1000
+    p = plot_orders(r, tmp_path / "sub" / "orders.png", orders=(2, 4), f_hz=f)
+    assert p.exists()
+    assert sorted(x.name for x in tmp_path.rglob("*")) == ["orders.png", "sub", "v.png"]
