@@ -20,7 +20,8 @@ def _problem(**kw):
 
 
 def _x(problem, factor=1.07):
-    return from_physical(jnp.asarray(SIGMA * factor), jnp.asarray(OMEGA / factor), problem.omega_max)
+    sigma, omega = jnp.asarray(SIGMA * factor), jnp.asarray(OMEGA / factor)
+    return from_physical(sigma, omega, problem.omega_max)
 
 
 def _central_difference(f, x, h=1e-6):
@@ -30,7 +31,8 @@ def _central_difference(f, x, h=1e-6):
     for i in range(x.size):
         e = np.zeros_like(x)
         e[i] = h
-        cols.append((np.asarray(f(jnp.asarray(x + e))) - np.asarray(f(jnp.asarray(x - e)))) / (2 * h))
+        up, down = np.asarray(f(jnp.asarray(x + e))), np.asarray(f(jnp.asarray(x - e)))
+        cols.append((up - down) / (2 * h))
     return np.stack(cols, axis=-1)
 
 

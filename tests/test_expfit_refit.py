@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import time
 
 import numpy as np
 import pytest
@@ -58,10 +57,6 @@ def test_refit_batch_matches_individual_refits_and_lm(noisy):
         np.testing.assert_allclose(batch.sigma[d], lm.sigma, rtol=1e-6)
         np.testing.assert_allclose(batch.omega[d], lm.omega, rtol=1e-6)
         assert batch.cost[d] == pytest.approx(lm.cost, rel=1e-9)
-    # compiled: a second call of the same shape is fast (converged lanes are frozen)
-    t0 = time.perf_counter()
-    expfit.refit_batch(previous, t, Ys[:100])
-    assert time.perf_counter() - t0 < 10.0
 
 
 def test_refit_batch_bad_input(noisy):

@@ -15,7 +15,8 @@ def _assert_same(a: FitResult, b: FitResult):
         x, y = getattr(a, name), getattr(b, name)
         assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
     for xs, ys in ((a.times, b.times), (a.data, b.data)):
-        assert all(x.tobytes() == y.tobytes() and x.shape == y.shape for x, y in zip(xs, ys, strict=True))
+        pairs = zip(xs, ys, strict=True)
+        assert all(x.tobytes() == y.tobytes() and x.shape == y.shape for x, y in pairs)
     for name in ("cost", "noise_std", "n_observations", "n_parameters", "solver", "constraints",
                  "warnings", "info"):
         assert getattr(a, name) == getattr(b, name), name

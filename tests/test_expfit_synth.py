@@ -28,7 +28,8 @@ def model(t: np.ndarray, R: np.ndarray, sigma: np.ndarray, omega: np.ndarray) ->
     y = R[:, :1] * np.ones_like(t)
     for k, (s, w) in enumerate(zip(sigma, omega, strict=True)):
         e = np.exp(-s * t)
-        y = y + R[:, 1 + 2 * k, None] * e * np.sin(w * t) + R[:, 2 + 2 * k, None] * e * np.cos(w * t)
+        sin_part = R[:, 1 + 2 * k, None] * e * np.sin(w * t)
+        y = y + sin_part + R[:, 2 + 2 * k, None] * e * np.cos(w * t)
     return y
 
 

@@ -119,8 +119,13 @@ def fit_blocks(
     tie_groups: tuple[tuple[int, ...], ...],
     solver: LevenbergMarquardt,
     initial: tuple | None = None,
+    estimate=None,
 ) -> FitResult:
-    """:func:`fit` for a fixed order on validated blocks (inside the numerics context)."""
+    """:func:`fit` for a fixed order on validated blocks (inside the numerics context).
+
+    ``estimate``: a precomputed :class:`~expfit.estimate.InitialEstimate` for
+    ``n_pairs`` (order selection computes it anyway), used when ``initial`` is None.
+    """
     problem = build_problem(
         blocks,
         n_pairs,
@@ -136,10 +141,14 @@ def fit_blocks(
     if initial is None:
         from expfit.estimate import initial_estimate
 
-        est = initial_estimate(
-            blocks if len(blocks) > 1 else blocks[0][0],
-            None if len(blocks) > 1 else blocks[0][1],
-            n_pairs,
+        est = (
+            estimate
+            if estimate is not None
+            else initial_estimate(
+                blocks if len(blocks) > 1 else blocks[0][0],
+                None if len(blocks) > 1 else blocks[0][1],
+                n_pairs,
+            )
         )
         sigma0, omega0 = np.asarray(est.sigma, float), np.asarray(est.omega, float)
         notes += [f"initial estimate: {w}" for w in est.warnings]

@@ -18,7 +18,11 @@ Criterion, in this order:
    exponentials in noise as n grows) and penalises the linear coefficients,
    which dominate the parameter count for many channels.  The search stops
    at an order that fits to round-off (RSS below ``EXACT_RTOL`` of the data
-   energy) or for which the estimate finds fewer than j pairs.
+   energy) and after two consecutive inadmissible orders.
+5. Starts: order j starts from its own Appendix B estimate; when that finds
+   fewer than j pairs (a weak mode under stronger ones or under noise), from
+   the order j-1 optimum plus one pair estimated from the order j-1
+   residuals ("greedy" continuation, recorded in the table's ``start``).
 4. The table of candidates, with RSS, BIC, AIC, the largest channel NRMSE and
    how many of each order's pairs persist (within 5% in s) into the next
    order, is kept in ``FitResult.order_selection`` and printed by the report.
@@ -41,7 +45,37 @@ DISQUALIFYING = ("rank-deficient", "bound", "poorly determined", "coincide", "di
 
 def _verdict(result) -> str:
     bad = [w for w in result.warnings if any(key in w for key in DISQUALIFYING)]
-    return "admissible" if not bad else "rejected: " + bad[0].split(":")[0]
+    if not bad:
+        return "admissible"
+    reason = bad[0].split(" (")[0].split(";")[0]
+    return "rejected: " + (reason if len(reason) <= 70 else reason[:67] + "...")
+
+
+def _greedy_start(blocks, previous):
+    """Previous optimum plus one pair estimated from its residuals, or None.
+
+    Used when the Appendix B estimate of order j finds fewer than j pairs (a
+    weak mode hidden under stronger ones or under noise): the residual of the
+    order j-1 fit no longer contains the strong modes, so the estimate can
+    see the next one.
+    """
+    from expfit.estimate import initial_estimate
+
+    res_blocks = [(t, R) for (t, _), R in zip(blocks, previous.residuals, strict=True)]
+    try:
+        est = initial_estimate(
+            res_blocks if len(res_blocks) > 1 else res_blocks[0][0],
+            None if len(res_blocks) > 1 else res_blocks[0][1],
+            1,
+        )
+    except ValueError:
+        return None
+    if est.sigma.size == 0:
+        return None
+    return (
+        np.concatenate([previous.sigma, est.sigma[:1]]),
+        np.concatenate([previous.omega, est.omega[:1]]),
+    )
 
 
 def _persisting(poles_a: np.ndarray, poles_b: np.ndarray, rtol: float = 0.05) -> int:
@@ -60,10 +94,24 @@ def select_order(blocks, *, max_pairs: int = 8, **options):
         raise ValueError(f"max_pairs must be a positive integer, got {max_pairs!r}")
     longest = min(t.size for t, _ in blocks)
     max_pairs = min(max_pairs, (longest - 2) // 2)
+    from expfit.estimate import initial_estimate
+
     results, rows = [], []
+    energy = sum(float(np.sum(Y**2)) for _, Y in blocks)
     for j in range(1, max_pairs + 1):
+        start, how, est = None, "Appendix B estimate", None
+        if results:
+            est = initial_estimate(
+                blocks if len(blocks) > 1 else blocks[0][0],
+                None if len(blocks) > 1 else blocks[0][1],
+                j,
+            )
+            if est.sigma.size < j:
+                start, how = _greedy_start(blocks, results[-1]), "previous order + residual pair"
+                if start is None:
+                    break  # neither the data nor the residual show another mode
         try:
-            res = fit_blocks(blocks, j, **options)
+            res = fit_blocks(blocks, j, initial=start, estimate=est, **options)
         except ValueError as err:  # too many parameters for the record
             rows.append(
                 dict(
@@ -93,15 +141,17 @@ def select_order(blocks, *, max_pairs: int = 8, **options):
                 verdict=_verdict(res),
                 chosen=False,
                 persistent=0,
+                start=how,
             )
         )
         found = res.info.get("estimate_pairs_found", j)
-        if found < j:  # the estimate ran out of modes: this order only adds spread starts
+        if found < j:  # only at j = 1: the estimate found no pair at all
             rows[-1]["verdict"] = f"rejected: the Appendix B estimate found only {found} pair(s)"
         results.append(res)
-        energy = sum(float(np.sum(Y**2)) for _, Y in blocks)
-        if found < j or rss <= EXACT_RTOL * energy:
+        if rss <= EXACT_RTOL * energy:
             break  # nothing left to explain: higher orders fit round-off
+        if len(rows) >= 2 and all(r["verdict"] != "admissible" for r in rows[-2:]):
+            break  # two orders in a row not supported by the data: stop searching
     for a in range(len(results) - 1):
         rows[a]["persistent"] = _persisting(results[a].poles, results[a + 1].poles)
     admissible = [i for i, r in enumerate(rows[: len(results)]) if r["verdict"] == "admissible"]

@@ -206,6 +206,10 @@ def refit_batch(
     bad = np.argwhere(~np.isfinite(Ys))
     if bad.size:
         raise ValueError(f"Ys[{', '.join(map(str, bad[0]))}] is not finite")
+    if Ys.shape[1] != previous.n_channels:
+        raise ValueError(
+            f"Ys has {Ys.shape[1]} channels per dataset, the previous fit {previous.n_channels}"
+        )
     problem = _problem_like(previous, [(t, Ys[0])])
     scaled = [problem.with_data(Y) for Y in Ys]
     y = jnp.stack([p.data["y"] for p in scaled])

@@ -13,6 +13,7 @@ result is checked against.  Units are SI inside; the TOML and CSV
 boundaries (N/mm, N s/mm, mm) are converted in ``io_toml`` and ``io_csv``.
 """
 
+import expfit._numerics  # noqa: F401  (float64 context + XLA workaround before any JAX use)
 from gqcar.corners import CORNERS
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters, paper_baseline

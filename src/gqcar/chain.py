@@ -58,6 +58,7 @@ from __future__ import annotations
 
 from typing import Literal, NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -241,13 +242,20 @@ def _to_ss(mats) -> StateSpace:
     return StateSpace(*(np.asarray(m, dtype=float) for m in mats))
 
 
+# Jitted once per body size: assembling the interconnection op by op would cost
+# milliseconds of dispatch per parameter variant.
+_hf_jit = jax.jit(hf_matrices)
+_hn_jit = jax.jit(hn_matrices)
+_chain_jit = jax.jit(chain_matrices)
+
+
 @in_numerics
 def suspension_swap(
     body: ModalModel | BodyMatrices | StateSpace, test: Suspension, new: Suspension
 ) -> StateSpace:
     """Hf (eq. 16) as a StateSpace: 4 forces at B1..B4 -> 4 displacements."""
     b = _as_body(body)
-    return _to_ss(hf_matrices(b, *_susp(test), *_susp(new)))
+    return _to_ss(_hf_jit(b, *_susp(test), *_susp(new)))
 
 
 @in_numerics
@@ -256,7 +264,7 @@ def ground_to_body_hn(
 ) -> StateSpace:
     """Hn (eq. 18) as a StateSpace: 4 displacements of the suspension bases -> 4 at B1..B4."""
     b = _as_body(body)
-    return _to_ss(hn_matrices(b, *_susp(test), *_susp(new)))
+    return _to_ss(_hn_jit(b, *_susp(test), *_susp(new)))
 
 
 @in_numerics
@@ -269,8 +277,10 @@ def ground_to_body(
     """
     b = _as_body(model)
     if not unsprung:
-        return _to_ss(hn_matrices(b, *_susp(car.test), *_susp(car.suspension)))
-    return _to_ss(chain_matrices(b, *_susp(car.test), *_susp(car.suspension), *_unsp(car.unsprung)))
+        return _to_ss(_hn_jit(b, *_susp(car.test), *_susp(car.suspension)))
+    return _to_ss(
+        _chain_jit(b, *_susp(car.test), *_susp(car.suspension), *_unsp(car.unsprung))
+    )
 
 
 # ------------------------------------------------------------- frequency domain

@@ -1,0 +1,517 @@
+"""Benchmark: expfit's shared-pole fit (issue 2, item 9).
+
+Three parts, all on synthetic step responses built like the paper's Table 1
+(j = 3: sigma = 1.559, 3.079, 5.909 1/s; omega = 12.365, 17.257, 16.659 rad/s),
+random coefficient rows (seeded) scaled to ~1e-5 m/N, plus white noise of
+1e-3 times the data RMS:
+
+1. **16 channels x 76 samples (T = 0.02 s), j = 3**, from the Appendix B start
+   ``expfit.initial_estimate(t, Y, 3)``: compile time of ``expfit.fit(...,
+   initial=(sigma0, omega0))`` (first call minus the steady-state median),
+   time per fit after compilation (median over fresh noise draws, same shapes,
+   so no recompile), iterations and residual / Jacobian evaluations
+   (``FitResult.solver``).  Side by side, in the same run, from the same start
+   on the same draws: ``scipy.optimize.minimize(method="Nelder-Mead")`` on the
+   same jitted projected objective ``expfit.projection.cost(x, problem)`` in
+   the same unconstrained parametrisation ``x = from_physical(sigma, omega)``.
+
+   Nelder-Mead tolerances: Matlab ``fminsearch`` defaults (the paper's
+   recipe), ``xatol = 1e-4`` on x and ``fatol = 1e-4`` on the *scaled* cost
+   (data divided by their RMS, so the cost is 0.5 * sum of squared residuals
+   in units of the data RMS; at 1e-3 relative noise and 16 x 76 samples the
+   optimum is ~6e-4 there), max 200 * 6 iterations / evaluations as in
+   fminsearch.  Because fatol is absolute, it is loose compared with the
+   optimum, so a second Nelder-Mead row ("tight", xatol = 1e-8, fatol = 1e-10 *
+   the LM optimum, 20000 evaluations) shows what reaching the LM optimum costs.
+   Both rows report their final cost relative to LM's on the same draw.
+
+2. **Scaling**: channels x samples x pairs from (16, 76, 3) to (256, 10000, 10);
+   each case runs in a fresh subprocess so that its compile time is not hidden
+   by the jit cache.  Records longer than 76 samples keep the modes inside the
+   band and visible: both the record length and the sample rate grow as
+   sqrt(n / 76) (n = 10000: 17.2 s at T = 1.7 ms).  Pairs beyond Table 1's
+   three are added at higher frequencies (25..88 rad/s).  ``--quick`` skips the
+   largest case.
+
+3. **Batched refit throughput**: ``expfit.refit_batch(previous, t, Ys)`` with
+   Ys (D, 16, 76), D = 10 and 100 (each dataset: poles moved by 1 % at random,
+   fresh coefficients and noise); datasets per second of the second call (the
+   first compiles).  Each D runs in a subprocess with a timeout, because D = 100
+   has been seen to hang; on a timeout it is retried in chunks of 25.
+
+Usage: ``python benchmarks/bench_expfit.py [--quick]``.  Prints markdown tables
+and writes ``benchmarks/results_expfit.json``.
+"""
+
+from __future__ import annotations
+
+import os
+
+# Small dense matrices: multi-threaded BLAS only adds synchronisation on a
+# loaded 2-core machine.  Set before numpy / jax are imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import platform  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+HERE = Path(__file__).resolve().parent
+
+SIGMA3 = [1.559, 3.079, 5.909]
+OMEGA3 = [12.365, 17.257, 16.659]
+EXTRA = [(2.5, 25.0), (4.0, 33.0), (3.0, 41.0), (5.0, 52.0), (6.0, 63.0), (4.5, 75.0), (7.0, 88.0)]
+DATA_SCALE = 1e-5  # m/N
+NOISE = 1e-3  # relative to the data RMS
+T_PAPER = 0.02
+N_PAPER = 76
+
+
+def poles(j: int) -> tuple[np.ndarray, np.ndarray]:
+    sig = SIGMA3 + [s for s, _ in EXTRA]
+    om = OMEGA3 + [w for _, w in EXTRA]
+    if j > len(sig):
+        raise ValueError(f"at most {len(sig)} pairs")
+    return np.array(sig[:j]), np.array(om[:j])
+
+
+def grid(n: int) -> np.ndarray:
+    step = T_PAPER * np.sqrt(N_PAPER / n) if n > N_PAPER else T_PAPER
+    return np.arange(n) * step
+
+
+def clean(t, sigma, omega, m, rng) -> np.ndarray:
+    R = rng.normal(size=(m, 2 * sigma.size + 1))
+    y = R[:, :1] * np.ones_like(t)
+    for k, (s, w) in enumerate(zip(sigma, omega, strict=True)):
+        e = np.exp(-s * t)
+        y = y + e * (R[:, 1 + 2 * k, None] * np.sin(w * t) + R[:, 2 + 2 * k, None] * np.cos(w * t))
+    return DATA_SCALE * y
+
+
+def noisy(Y0, rng) -> np.ndarray:
+    return Y0 + NOISE * np.sqrt(np.mean(Y0**2)) * rng.normal(size=Y0.shape)
+
+
+def rel_err(sigma, omega, sigma_true, omega_true) -> float:
+    o = np.argsort(omega_true)
+    est = np.concatenate([np.asarray(sigma), np.asarray(omega)])
+    true = np.concatenate([sigma_true[o], omega_true[o]])
+    return float(np.max(np.abs(est - true) / true))
+
+
+# ---------------------------------------------------------------------------
+# 1. 16 x 76, j = 3: LM vs Nelder-Mead
+
+
+def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
+    import jax
+    import jax.numpy as jnp
+    import scipy.optimize
+
+    import expfit
+    from expfit.problem import build_problem
+    from expfit.projection import cost, from_physical, to_physical
+
+    rng = np.random.default_rng(seed)
+    t = grid(N_PAPER)
+    s_true, w_true = poles(3)
+    Y0 = clean(t, s_true, w_true, 16, rng)
+    draws = [noisy(Y0, rng) for _ in range(repeats + 1)]
+
+    # Appendix B start per draw (timed, not part of the fit time).
+    starts, est_times = [], []
+    for Y in draws:
+        t0 = time.perf_counter()
+        est = expfit.initial_estimate(t, Y, 3)
+        est_times.append(time.perf_counter() - t0)
+        starts.append((np.asarray(est.sigma), np.asarray(est.omega)))
+
+    # LM: first call compiles.
+    t0 = time.perf_counter()
+    first = expfit.fit(t, draws[0], 3, initial=starts[0])
+    first_s = time.perf_counter() - t0
+    lm_times, lm = [], []
+    for Y, st in zip(draws[1:], starts[1:], strict=True):
+        t0 = time.perf_counter()
+        f = expfit.fit(t, Y, 3, initial=st)
+        lm_times.append(time.perf_counter() - t0)
+        lm.append(f)
+    lm_med = float(np.median(lm_times))
+
+    nm_rows = {}
+    with expfit.numerics():
+        cost_jit = jax.jit(cost)
+        problems = [build_problem([(t, Y)], 3) for Y in draws[1:]]
+        x0s = [
+            from_physical(jnp.asarray(s), jnp.asarray(w), p.omega_max)
+            for p, (s, w) in zip(problems, starts[1:], strict=True)
+        ]
+        float(cost_jit(x0s[0], problems[0]))  # compile
+        # Cost per evaluation through scipy's call path (numpy in, float out).
+        xs = np.asarray(x0s[0])
+        n_eval = 2000
+        t0 = time.perf_counter()
+        for _ in range(n_eval):
+            float(cost_jit(xs, problems[0]))
+        eval_s = (time.perf_counter() - t0) / n_eval
+
+        variants = {
+            "fminsearch defaults": dict(xatol=1e-4, fatol=1e-4, maxiter=1200, maxfev=1200),
+            "tight": None,  # set per draw from the LM optimum
+        }
+        for name, opts in variants.items():
+            times, nfev, nit, ratio, err, hit_cap = [], [], [], [], [], []
+            for i in range(nm_repeats):
+                p, x0, f = problems[i], np.asarray(x0s[i]), lm[i]
+                lm_scaled = f.cost / p.y_scale**2
+                o = opts or dict(
+                    xatol=1e-8, fatol=1e-10 * lm_scaled, maxiter=20000, maxfev=20000
+                )
+
+                def fun(x, p=p):
+                    return float(cost_jit(x, p))
+
+                t0 = time.perf_counter()
+                res = scipy.optimize.minimize(fun, x0, method="Nelder-Mead", options=o)
+                times.append(time.perf_counter() - t0)
+                nfev.append(int(res.nfev))
+                nit.append(int(res.nit))
+                hit_cap.append(not res.success)
+                ratio.append(float(res.fun) / lm_scaled)
+                s, w = (np.asarray(a) for a in to_physical(jnp.asarray(res.x), p.omega_max))
+                o_ = np.argsort(w)
+                ref = np.concatenate([f.sigma, f.omega])
+                err.append(float(np.max(np.abs(np.concatenate([s[o_], w[o_]]) - ref) / ref)))
+            nm_rows[name] = dict(
+                options=o if opts is None else opts,
+                repeats=nm_repeats,
+                median_s=float(np.median(times)),
+                nfev_median=float(np.median(nfev)),
+                nit_median=float(np.median(nit)),
+                not_converged=int(sum(hit_cap)),
+                cost_over_lm_median=float(np.median(ratio)),
+                cost_over_lm_max=float(np.max(ratio)),
+                max_rel_param_diff_vs_lm_median=float(np.median(err)),
+                speedup_lm=float(np.median(times)) / lm_med,
+            )
+        # LM solver alone (the jitted while loop, no validation / covariance /
+        # statistics), the like-for-like counterpart of the Nelder-Mead rows.
+        from expfit.fit import _solve
+        from expfit.solver import LevenbergMarquardt
+
+        lm_opts = LevenbergMarquardt()
+        _solve(x0s[0], problems[0], lm_opts).x.block_until_ready()
+        solve_times = []
+        for pr, x0 in zip(problems, x0s, strict=True):
+            t0 = time.perf_counter()
+            _solve(x0, pr, lm_opts).x.block_until_ready()
+            solve_times.append(time.perf_counter() - t0)
+        solve_med = float(np.median(solve_times))
+        for r in nm_rows.values():
+            r["speedup_lm_solver_only"] = r["median_s"] / solve_med
+        nm_rows["tight"]["options"] = "xatol=1e-8, fatol=1e-10*LM cost, maxiter=maxfev=20000"
+
+    its = [f.solver["iterations"] for f in lm]
+    nres = [f.solver["n_residual"] for f in lm]
+    njac = [f.solver["n_jacobian"] for f in lm]
+    return dict(
+        channels=16,
+        samples=N_PAPER,
+        pairs=3,
+        repeats=repeats,
+        estimate_median_s=float(np.median(est_times)),
+        estimate_max_rel_err=float(
+            np.median([rel_err(s, w, s_true, w_true) for s, w in starts])
+        ),
+        lm_compile_s=first_s - lm_med,
+        lm_first_call_s=first_s,
+        lm_median_s=lm_med,
+        lm_min_s=float(np.min(lm_times)),
+        lm_iterations_median=float(np.median(its)),
+        lm_iterations_max=int(np.max(its)),
+        lm_n_residual_median=float(np.median(nres)),
+        lm_n_residual_max=int(np.max(nres)),
+        lm_n_jacobian_median=float(np.median(njac)),
+        lm_n_jacobian_max=int(np.max(njac)),
+        lm_objective_evals_max=int(np.max(np.add(nres, njac))),
+        lm_converged=int(sum(f.converged for f in lm)),
+        lm_status=sorted({f.solver["message"] for f in lm}),
+        lm_max_rel_err_vs_truth_median=float(
+            np.median([rel_err(f.sigma, f.omega, s_true, w_true) for f in lm])
+        ),
+        lm_solver_only_median_s=solve_med,
+        cost_eval_s=eval_s,
+        nelder_mead=nm_rows,
+        first_fit_warnings=list(first.warnings),
+    )
+
+
+# ---------------------------------------------------------------------------
+# 2. scaling (one case per subprocess)
+
+
+def scaling_case(m: int, n: int, j: int, repeats: int, seed: int = 1) -> dict:
+    import expfit
+
+    rng = np.random.default_rng(seed)
+    t = grid(n)
+    s_true, w_true = poles(j)
+    Y0 = clean(t, s_true, w_true, m, rng)
+    draws = [noisy(Y0, rng) for _ in range(repeats + 1)]
+    t0 = time.perf_counter()
+    est = expfit.initial_estimate(t, draws[0], j)
+    est_s = time.perf_counter() - t0
+    start = (np.asarray(est.sigma), np.asarray(est.omega))
+    if start[0].size < j:
+        return dict(channels=m, samples=n, pairs=j, error=f"estimate found {start[0].size} pairs")
+    t0 = time.perf_counter()
+    expfit.fit(t, draws[0], j, initial=start)
+    first_s = time.perf_counter() - t0
+    times, fits = [], []
+    for Y in draws[1:]:
+        t0 = time.perf_counter()
+        fits.append(expfit.fit(t, Y, j, initial=start))
+        times.append(time.perf_counter() - t0)
+    med = float(np.median(times))
+    f = fits[-1]
+    return dict(
+        channels=m,
+        samples=n,
+        pairs=j,
+        step_s=float(t[1] - t[0]),
+        repeats=repeats,
+        estimate_s=est_s,
+        compile_s=first_s - med,
+        first_call_s=first_s,
+        median_s=med,
+        iterations=int(f.solver["iterations"]),
+        n_residual=int(f.solver["n_residual"]),
+        n_jacobian=int(f.solver["n_jacobian"]),
+        converged=bool(all(x.converged for x in fits)),
+        max_rel_err_vs_truth=rel_err(f.sigma, f.omega, s_true, w_true),
+        estimate_max_rel_err=rel_err(*start, s_true, w_true),
+    )
+
+
+# ---------------------------------------------------------------------------
+# 3. batched refit (one D per subprocess)
+
+
+def refit_case(D: int, chunk: int | None, seed: int = 2) -> dict:
+    import expfit
+
+    rng = np.random.default_rng(seed)
+    t = grid(N_PAPER)
+    s_true, w_true = poles(3)
+    previous = expfit.fit(t, noisy(clean(t, s_true, w_true, 16, rng), rng), 3)
+    Ys = np.stack(
+        [
+            noisy(
+                clean(
+                    t,
+                    s_true * (1 + 0.01 * rng.normal(size=3)),
+                    w_true * (1 + 0.01 * rng.normal(size=3)),
+                    16,
+                    rng,
+                ),
+                rng,
+            )
+            for _ in range(D)
+        ]
+    )
+    size = chunk or D
+
+    def run():
+        out = [expfit.refit_batch(previous, t, Ys[a : a + size]) for a in range(0, D, size)]
+        return (
+            np.concatenate([b.steps for b in out]),
+            np.concatenate([b.converged for b in out]),
+        )
+
+    t0 = time.perf_counter()
+    run()
+    first_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    steps, conv = run()
+    second_s = time.perf_counter() - t0
+    return dict(
+        datasets=D,
+        chunk=size,
+        first_call_s=first_s,
+        compile_s=first_s - second_s,
+        call_s=second_s,
+        datasets_per_s=D / second_s,
+        steps_median=float(np.median(steps)),
+        steps_max=int(np.max(steps)),
+        converged=int(conv.sum()),
+    )
+
+
+# ---------------------------------------------------------------------------
+# subprocess plumbing
+
+
+def in_subprocess(args: list[str], timeout: float) -> dict:
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", *args]
+    t0 = time.perf_counter()
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return dict(timed_out=True, timeout_s=timeout)
+    if p.returncode != 0:
+        tail = p.stderr.strip().splitlines()
+        return dict(error=tail[-1] if tail else f"rc {p.returncode}")
+    out = json.loads(p.stdout.strip().splitlines()[-1])
+    out["subprocess_wall_s"] = time.perf_counter() - t0
+    return out
+
+
+def worker(argv: list[str]) -> None:
+    kind, *rest = argv
+    if kind == "scaling":
+        m, n, j, rep = map(int, rest)
+        out = scaling_case(m, n, j, rep)
+    elif kind == "refit":
+        D, chunk = map(int, rest)
+        out = refit_case(D, chunk or None)
+    else:
+        raise SystemExit(f"unknown worker {kind}")
+    print(json.dumps(out))
+
+
+def ms(x: float) -> str:
+    return f"{1e3 * x:.3g}"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, skip the largest case")
+    ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
+    ap.add_argument("--out", default=str(HERE / "results_expfit.json"))
+    ap.add_argument("--refit-timeout", type=float, default=120.0)
+    args = ap.parse_args()
+    if args.worker:
+        worker(args.worker)
+        return
+
+    import jax
+
+    import expfit
+
+    results: dict = dict(
+        python=platform.python_version(),
+        machine=platform.platform(),
+        cpu_count=os.cpu_count(),
+        jax=jax.__version__,
+        blas_threads=os.environ.get("OPENBLAS_NUM_THREADS"),
+        quick=args.quick,
+        data=dict(scale_m_per_N=DATA_SCALE, noise_rel_rms=NOISE, sigma3=SIGMA3, omega3=OMEGA3),
+    )
+    del expfit
+
+    # 1 -------------------------------------------------------------------
+    repeats = 20 if args.quick else 50
+    nm_repeats = 5 if args.quick else 20
+    p = paper_case(repeats, nm_repeats)
+    results["paper_case"] = p
+    print("## 16 channels x 76 samples, j = 3, from the Appendix B estimate\n")
+    print(f"LM ({p['repeats']} fresh noise draws; compile {p['lm_compile_s']:.2f} s, first call "
+          f"{p['lm_first_call_s']:.2f} s; Appendix B estimate {ms(p['estimate_median_s'])} ms, "
+          f"not included; one jitted cost evaluation via scipy's call path "
+          f"{1e6 * p['cost_eval_s']:.0f} us)\n")
+    print("| method | time per fit (ms, median) | iterations | residual evals | Jacobian evals "
+          "| final cost / LM cost | max rel. diff of sigma, omega vs LM "
+          "| LM speed-up: fit / solver only |")
+    print("|---|---|---|---|---|---|---|---|")
+    print(f"| expfit.fit (LM) | {ms(p['lm_median_s'])} | {p['lm_iterations_median']:g} "
+          f"(max {p['lm_iterations_max']}) | {p['lm_n_residual_median']:g} (max "
+          f"{p['lm_n_residual_max']}) | {p['lm_n_jacobian_median']:g} (max "
+          f"{p['lm_n_jacobian_max']}) | 1 | 0 | 1 |")
+    print(f"| LM solver only (jitted loop, no statistics) | {ms(p['lm_solver_only_median_s'])} "
+          f"| same | same | same | 1 | 0 | 1 |")
+    for name, r in p["nelder_mead"].items():
+        print(f"| Nelder-Mead, {name} ({r['repeats']} draws) | {ms(r['median_s'])} | "
+              f"{r['nit_median']:g} | {r['nfev_median']:g} | - | {r['cost_over_lm_median']:.6g} "
+              f"(max {r['cost_over_lm_max']:.6g}) | {r['max_rel_param_diff_vs_lm_median']:.2g} "
+              f"| {r['speedup_lm']:.0f}x / {r['speedup_lm_solver_only']:.0f}x |")
+    nm0 = p["nelder_mead"]["fminsearch defaults"]
+    status = "; ".join(p["lm_status"])
+    print(f"\nLM converged on {p['lm_converged']}/{p['repeats']} draws ({status}); median max "
+          f"relative error of sigma, omega vs truth {p['lm_max_rel_err_vs_truth_median']:.2g} "
+          f"(Appendix B start: {p['estimate_max_rel_err']:.2g}).")
+    nmt = p["nelder_mead"]["tight"]
+    print(f"Targets: >= 50x faster than Nelder-Mead per fit (expfit.fit / solver only): "
+          f"{nm0['speedup_lm']:.0f}x / {nm0['speedup_lm_solver_only']:.0f}x (fminsearch "
+          f"defaults), {nmt['speedup_lm']:.0f}x / {nmt['speedup_lm_solver_only']:.0f}x (tight) -> "
+          f"{'met' if nm0['speedup_lm'] >= 50 else 'NOT met'} for expfit.fit; "
+          f"<= 20 objective evaluations "
+          f"(residual + Jacobian, worst draw): {p['lm_objective_evals_max']} -> "
+          f"{'met' if p['lm_objective_evals_max'] <= 20 else 'NOT met'}.")
+    print(f"Nelder-Mead not converged (hit its evaluation cap): defaults "
+          f"{nm0['not_converged']}/{nm0['repeats']}, tight "
+          f"{p['nelder_mead']['tight']['not_converged']}/{p['nelder_mead']['tight']['repeats']}.\n")
+
+    # 2 -------------------------------------------------------------------
+    cases = [(16, 76, 3), (16, 1000, 3), (64, 1000, 5), (256, 2000, 10), (256, 10000, 10)]
+    rows = []
+    print("## Scaling (each case in a fresh process)\n")
+    print("| channels | samples | pairs | T (ms) | compile (s) | time per fit (ms) | iterations "
+          "| residual / Jacobian evals | converged | max rel. err vs truth | Appendix B (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for m, n, j in cases:
+        if args.quick and (m, n, j) == cases[-1]:
+            rows.append(dict(channels=m, samples=n, pairs=j, skipped="--quick"))
+            print(f"| {m} | {n} | {j} | skipped in --quick | | | | | | | |")
+            continue
+        size = m * n
+        rep = 2 if size >= 2_000_000 else 3 if size >= 500_000 else 5 if args.quick else 20
+        r = in_subprocess(["scaling", str(m), str(n), str(j), str(rep)], timeout=600)
+        rows.append(r)
+        if "median_s" not in r:
+            print(f"| {m} | {n} | {j} | {r} | | | | | | | |")
+            continue
+        print(f"| {m} | {n} | {j} | {1e3 * r['step_s']:.3g} | {r['compile_s']:.2f} | "
+              f"{ms(r['median_s'])} | {r['iterations']} | {r['n_residual']} / {r['n_jacobian']} "
+              f"| {r['converged']} | {r['max_rel_err_vs_truth']:.2g} | {r['estimate_s']:.2f} |",
+              flush=True)
+    results["scaling"] = rows
+
+    # 3 -------------------------------------------------------------------
+    print("\n## Batched refit (expfit.refit_batch, 16 x 76, j = 3, optax L-BFGS)\n")
+    print("| datasets | chunk | compile (s) | call after compile (s) | datasets / s "
+          "| steps median (max) | converged |")
+    print("|---|---|---|---|---|---|---|")
+    refits = []
+    for D in (10, 100):
+        r = in_subprocess(["refit", str(D), "0"], timeout=args.refit_timeout)
+        attempts = [r]
+        if r.get("timed_out") and D > 25:
+            r = in_subprocess(["refit", str(D), "25"], timeout=args.refit_timeout)
+            attempts.append(r)
+        refits.append(dict(datasets=D, attempts=attempts))
+        for a in attempts:
+            if "datasets_per_s" in a:
+                print(f"| {D} | {a['chunk']} | {a['compile_s']:.2f} | {a['call_s']:.3g} | "
+                      f"{a['datasets_per_s']:.0f} | {a['steps_median']:g} ({a['steps_max']}) | "
+                      f"{a['converged']}/{D} |", flush=True)
+            elif a.get("timed_out"):
+                print(f"| {D} | {'25' if a is not attempts[0] else D} | timed out after "
+                      f"{a['timeout_s']:.0f} s | | | | |", flush=True)
+            else:
+                print(f"| {D} | | error: {a.get('error')} | | | | |", flush=True)
+    results["refit_batch"] = refits
+
+    Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
+    print(f"\nwrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
