@@ -270,8 +270,15 @@ def scaling_case(m: int, n: int, j: int, repeats: int, seed: int = 1) -> dict:
     est = expfit.initial_estimate(t, draws[0], j)
     est_s = time.perf_counter() - t0
     start = (np.asarray(est.sigma), np.asarray(est.omega))
-    if start[0].size < j:
-        return dict(channels=m, samples=n, pairs=j, error=f"estimate found {start[0].size} pairs")
+    found = int(start[0].size)
+    if found < j:
+        # What expfit.fit does itself without initial=: pad with starts spread
+        # over the band (reported in the table).
+        from expfit.fit import _complete_start
+
+        omega_max = np.pi / float(t[1] - t[0])
+        *start, _ = _complete_start(start[0], start[1], j, omega_max)
+        start = tuple(start)
     t0 = time.perf_counter()
     expfit.fit(t, draws[0], j, initial=start)
     first_s = time.perf_counter() - t0
@@ -289,6 +296,7 @@ def scaling_case(m: int, n: int, j: int, repeats: int, seed: int = 1) -> dict:
         step_s=float(t[1] - t[0]),
         repeats=repeats,
         estimate_s=est_s,
+        estimate_pairs_found=found,
         compile_s=first_s - med,
         first_call_s=first_s,
         median_s=med,
@@ -478,9 +486,12 @@ def main() -> None:
         if "median_s" not in r:
             print(f"| {m} | {n} | {j} | {r} | | | | | | | |")
             continue
+        found = r["estimate_pairs_found"]
+        pad = "" if found == j else f" (found {found}/{j} pairs, rest padded as expfit.fit does)"
         print(f"| {m} | {n} | {j} | {1e3 * r['step_s']:.3g} | {r['compile_s']:.2f} | "
               f"{ms(r['median_s'])} | {r['iterations']} | {r['n_residual']} / {r['n_jacobian']} "
-              f"| {r['converged']} | {r['max_rel_err_vs_truth']:.2g} | {r['estimate_s']:.2f} |",
+              f"| {r['converged']} | {r['max_rel_err_vs_truth']:.2g} | "
+              f"{r['estimate_s']:.2f}{pad} |",
               flush=True)
     results["scaling"] = rows
 

@@ -161,3 +161,22 @@ def test_figures(setup, tmp_path):
     p = plot_orders(r, tmp_path / "sub" / "orders.png", orders=(2, 4), f_hz=f)
     assert p.exists()
     assert sorted(x.name for x in tmp_path.rglob("*")) == ["orders.png", "sub", "v.png"]
+
+
+def test_reduction_warns_when_a_large_hankel_value_is_discarded():
+    """A first-order-plus-resonance system reduced below its minimal order says so."""
+    from gqcar.build import HSV_WARN_RATIO, BuildResult
+    from gqcar.reduction import balred
+    from gqcar.statespace import StateSpace
+
+    # two well separated, equally strong modes: order 2 must drop one (HSV ratio ~ 1)
+    A = np.diag([-1.0, -50.0])
+    sys = StateSpace(A, np.array([[1.0], [50.0]]), np.array([[1.0, 1.0]]), np.zeros((1, 1)))
+    red = balred(sys, 1)
+    assert red.hsv[1] > HSV_WARN_RATIO * red.hsv[0]
+    fake = BuildResult.__new__(BuildResult)
+    object.__setattr__(fake, "reduction", red)
+    (w,) = fake.warnings
+    assert "order 1 discards" in w and "order 2" in w
+    object.__setattr__(fake, "reduction", balred(sys, 2))
+    assert fake.warnings == ()

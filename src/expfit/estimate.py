@@ -117,6 +117,7 @@ delays this is ``n >= 6 n_pairs + 1`` at the very least.
 
 from __future__ import annotations
 
+import hashlib
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -395,22 +396,26 @@ def _whiten(m: FloatArray) -> FloatArray:
     return scipy.linalg.solve_banded((1, 0), lower, m)
 
 
-def _hankel_dmd(
-    rows: list[FloatArray],
-    d: int,
-    rank: int | None,
-    step: float,
-    nyquist_margin: float,
-    whiten: bool,
-    tls: bool,
-    n_signal: int,
-) -> _GroupResult:
-    """Hankel DMD on per-channel increment series sharing one shift operator.
+_FACTOR_CACHE: dict[tuple, tuple[FloatArray, int]] = {}
+_FACTOR_CACHE_SIZE = 4
 
-    ``rows`` are 1-D increment series (eq. 28), one per channel and block.
-    The triangular factor of ``[X^T, X'^T]`` is accumulated in chunks so that
-    the (d, C) snapshot matrices are never formed.
+
+def _snapshot_factor(rows: list[FloatArray], d: int) -> tuple[FloatArray, int]:
+    """Triangular factor of ``[X^T, X'^T]`` and the snapshot count, memoised.
+
+    Order selection asks for the estimate of every order j on the same data;
+    the factor depends only on the data and ``d``, and is by far the most
+    expensive step on long records, so the last few are kept (keyed by a hash
+    of the data: results are identical with or without the cache).
     """
+    digest = hashlib.sha1()
+    for z in rows:
+        digest.update(np.ascontiguousarray(z).tobytes())
+        digest.update(b"|")
+    key = (d, digest.hexdigest())
+    hit = _FACTOR_CACHE.get(key)
+    if hit is not None:
+        return hit
     target = max(8 * d, 4096)  # snapshot columns per QR update
     r_fac = np.zeros((0, 2 * d))
     buf: list[FloatArray] = []
@@ -435,6 +440,30 @@ def _hankel_dmd(
                 flush()
     flush()
 
+    r_fac.flags.writeable = False  # shared through the cache
+    _FACTOR_CACHE[key] = (r_fac, n_cols)
+    while len(_FACTOR_CACHE) > _FACTOR_CACHE_SIZE:
+        _FACTOR_CACHE.pop(next(iter(_FACTOR_CACHE)))
+    return r_fac, n_cols
+
+
+def _hankel_dmd(
+    rows: list[FloatArray],
+    d: int,
+    rank: int | None,
+    step: float,
+    nyquist_margin: float,
+    whiten: bool,
+    tls: bool,
+    n_signal: int,
+) -> _GroupResult:
+    """Hankel DMD on per-channel increment series sharing one shift operator.
+
+    ``rows`` are 1-D increment series (eq. 28), one per channel and block.
+    The triangular factor of ``[X^T, X'^T]`` is accumulated in chunks so that
+    the (d, C) snapshot matrices are never formed.
+    """
+    r_fac, n_cols = _snapshot_factor(rows, d)
     m1, m2 = r_fac[:, :d].T, r_fac[:, d:].T  # X = M1 Q^T, X' = M2 Q^T
     if whiten:
         m1, m2 = _whiten(m1), _whiten(m2)

@@ -76,6 +76,10 @@ def wheel_hop_mode_near(modes: list[Mode], estimate_hz: float) -> Mode:
     return min(cands, key=lambda m: abs(math.log(m.frequency_hz / estimate_hz)))
 
 
+HSV_WARN_RATIO = 0.01
+"""A first discarded Hankel singular value above this fraction of the largest is reported."""
+
+
 @dataclass(frozen=True, eq=False)
 class BuildResult:
     """Everything :func:`build` computed (SI units; transfer functions in m/m, s in rad/s).
@@ -136,6 +140,29 @@ class BuildResult:
     @property
     def hsv(self) -> np.ndarray:
         return self.reduction.hsv
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """Doubts about the reduction: a discarded Hankel singular value that is not small.
+
+        ``2 * sum(discarded HSV)`` bounds the H-infinity error of the reduction; a
+        first discarded value above :data:`HSV_WARN_RATIO` of the largest means a
+        mode of G_ii is missing from G_red (the reference vehicle's 18.4 Hz frame
+        torsion at order 6).
+        """
+        hsv = self.hsv
+        if self.order >= hsv.size or hsv[self.order] <= HSV_WARN_RATIO * hsv[0]:
+            return ()
+        better = next(
+            (k for k in range(self.order + 1, hsv.size) if hsv[k] <= HSV_WARN_RATIO * hsv[0]),
+            hsv.size,
+        )
+        return (
+            f"order {self.order} discards a Hankel singular value of {hsv[self.order]:.3g} "
+            f"({100 * hsv[self.order] / hsv[0]:.1f}% of the largest; error bound "
+            f"{self.reduction.error_bound:.3g}): G_red misses a mode of G_ii; order {better} "
+            f"keeps every value above {100 * HSV_WARN_RATIO:g}%",
+        )
 
     @property
     def D_red(self) -> float:
@@ -200,6 +227,7 @@ class BuildResult:
             "wheel_hop_eq27_hz": self.wheel_hop_eq27_hz,
             "full_order": self.full_order,
             "hankel_singular_values": [float(v) for v in self.hsv],
+            "warnings": list(self.warnings),
             "quarter_car": {
                 "sprung_mass_kg": qc.sprung_mass_kg,
                 "unsprung_mass_kg": qc.unsprung_mass_kg,
@@ -251,6 +279,7 @@ class BuildResult:
             f"{self.wheel_hop_eq27_hz:.2f} Hz from eq. (27)",
             f"  G_red(s) = {self.tf_text()}",
         ]
+        lines += [f"  WARNING: {w}" for w in self.warnings]
         return "\n".join(lines)
 
 

@@ -53,7 +53,8 @@ def plot_fit(identified, path: str | os.PathLike, tests: Sequence[str] | None = 
         _panel(ax, test, tt, curves, f"step force at {e} (j = {f.n_pairs})")
     for ax in list(axes.flat)[len(names) :]:
         ax.set_visible(False)
-    axes.flat[0].legend(ncol=2, loc="best")
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(CORNERS) * 2, fontsize="small")
     fig.suptitle("step-test data (markers) and shared-pole fit (lines)")
     return savefig(fig, path)
 
@@ -82,6 +83,7 @@ def plot_fit_orders(
             tt = np.linspace(0.0, float(test.time_s[-1]), 600)
             curves = ident.model.step_response(tt)[CORNERS.index(e)]
             _panel(axes[r, c], test, tt, curves, f"step force at {e}, j = {j}")
-    axes[0, 0].legend(ncol=2, loc="best")
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(CORNERS) * 2, fontsize="small")
     fig.suptitle("Figure 5: fitted displacement responses for j = " + ", ".join(map(str, orders)))
     return savefig(fig, path)

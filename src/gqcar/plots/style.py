@@ -50,7 +50,7 @@ def subplots(nrows: int = 1, ncols: int = 1, **kwargs):
             figsize=(PANEL_SIZE_IN[0] * ncols, PANEL_SIZE_IN[1] * nrows),
             squeeze=False,
             dpi=DPI,
-            **kwargs,
+            **{"layout": "constrained", **kwargs},
         )
     for ax in axes.flat:
         ax.grid(True, alpha=RC["grid.alpha"], linewidth=RC["grid.linewidth"])
