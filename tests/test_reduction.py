@@ -242,7 +242,12 @@ def test_against_python_control_slycot():
     control = pytest.importorskip("control")
     sys = _rss(12, 13)
     csys = control.ss(sys.A, sys.B, sys.C, sys.D)
-    np.testing.assert_allclose(hankel_singular_values(sys), control.hsvd(csys), rtol=1e-8)
+    hsv_ref = control.hsvd(csys)
+    # gramian-based HSVs are accurate to ~1e-10 of sigma_1 in absolute terms (slycot
+    # factors the gramians directly, Hammarling): compare with that absolute floor
+    np.testing.assert_allclose(
+        hankel_singular_values(sys), hsv_ref, rtol=1e-8, atol=1e-10 * hsv_ref[0]
+    )
     s = _grid()
     for method in ("matchdc", "truncate"):
         ref = control.balred(csys, 5, method=method)

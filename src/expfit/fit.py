@@ -17,7 +17,7 @@ import numpy as np
 
 from expfit._numerics import in_numerics
 from expfit.problem import Problem, build_problem
-from expfit.projection import coefficients, from_physical, physical_residual, residual
+from expfit.projection import coefficients, physical_residual, residual
 from expfit.result import FitResult
 from expfit.solver import CONVERGED, STATUS_MESSAGES, LevenbergMarquardt, levenberg_marquardt
 from expfit.validate import as_blocks, check_blocks, check_order, check_tie_groups
@@ -34,17 +34,20 @@ def _solve(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
 
 
 @jax.jit
-def _coefficients(x: jax.Array, problem: Problem) -> jax.Array:
-    return coefficients(x, problem)
+def _at_solution(x: jax.Array, problem: Problem):
+    """Everything :func:`finish` needs from JAX, in one call (one dispatch, one transfer).
 
+    Returns physical sigma, omega (solver order), coefficients R (m, 2j+1), the
+    physical residual and its Jacobian w.r.t. ``[sigma, omega]``.
+    """
+    from expfit.projection import to_physical
 
-@jax.jit
-def _physical_jacobian(sigma, omega, problem: Problem):
+    sigma, omega = to_physical(x, problem.omega_max)
     r = physical_residual(sigma, omega, problem)
     J = jax.jacfwd(lambda p: physical_residual(*jnp.split(p, 2), problem))(
         jnp.concatenate([sigma, omega])
     )
-    return r, J
+    return sigma, omega, coefficients(x, problem), r, J
 
 
 @in_numerics
@@ -135,6 +138,10 @@ def fit_blocks(
     )
     st = problem.structure
     check_order(blocks, n_pairs, st.n_free_per_row, st.n_groups)
+    # transfer the data arrays once, not at every jitted call (scales stay Python floats)
+    problem = Problem(
+        jax.device_put(problem.data), problem.structure, problem.omega_max, problem.y_scale
+    )
 
     notes: list[str] = []
     info: dict = {}
@@ -170,7 +177,10 @@ def fit_blocks(
             raise ValueError(
                 f"initial values need sigma > 0 and 0 < omega < pi/T = {problem.omega_max:.6g}"
             )
-    x0 = from_physical(jnp.asarray(sigma0), jnp.asarray(omega0), problem.omega_max)
+    # from_physical in numpy: the start is data, not a traced quantity
+    om_max = float(problem.omega_max)
+    ratio = omega0 / om_max
+    x0 = jnp.asarray(np.concatenate([np.log(sigma0 / om_max), np.log(ratio) - np.log1p(-ratio)]))
     report = _solve(x0, problem, solver)
     result = finish(problem, report, sigma0, omega0, blocks, notes, method="levenberg-marquardt")
     return dataclasses.replace(result, info={**result.info, **info})
@@ -191,20 +201,15 @@ def _complete_start(sigma0, omega0, n_pairs, omega_max):
 
 def finish(problem, report, sigma0, omega0, blocks, notes, *, method: str) -> FitResult:
     """Coefficients, statistics and warnings at the solver's solution."""
-    from expfit.projection import to_physical
-
     st = problem.structure
     j = st.n_pairs
-    x = report.x
-    sigma, omega = (np.asarray(a) for a in to_physical(x, problem.omega_max))
-    R = np.asarray(_coefficients(x, problem))
+    report = jax.device_get(report)
+    sigma, omega, R, r, J = (np.asarray(a) for a in jax.device_get(_at_solution(report.x, problem)))
     order = np.argsort(omega)
     sigma, omega = sigma[order], omega[order]
     cols = np.concatenate([[0], np.ravel(np.stack([1 + 2 * order, 2 + 2 * order], axis=1))])
     R = R[:, cols]
-
-    r, J = _physical_jacobian(jnp.asarray(sigma), jnp.asarray(omega), problem)
-    r, J = np.asarray(r), np.asarray(J)
+    J = J[:, np.concatenate([order, j + order])]
     rss = float(r @ r)
     n_obs = problem.n_samples
     n_params = 2 * j + st.n_free_per_row * st.n_groups
