@@ -174,9 +174,18 @@ def test_reduction_warns_when_a_large_hankel_value_is_discarded():
     sys = StateSpace(A, np.array([[1.0], [50.0]]), np.array([[1.0, 1.0]]), np.zeros((1, 1)))
     red = balred(sys, 1)
     assert red.hsv[1] > HSV_WARN_RATIO * red.hsv[0]
+    import types
+
     fake = BuildResult.__new__(BuildResult)
     object.__setattr__(fake, "reduction", red)
+    object.__setattr__(fake, "wheel_hop_mode", types.SimpleNamespace(frequency_hz=12.2))
+    object.__setattr__(fake, "wheel_hop_eq27_hz", 12.4)
     (w,) = fake.warnings
     assert "order 1 discards" in w and "order 2" in w
     object.__setattr__(fake, "reduction", balred(sys, 2))
     assert fake.warnings == ()
+    # a "hop" pair far from eq. (27) is another mode the reduction kept instead
+    object.__setattr__(fake, "wheel_hop_mode", types.SimpleNamespace(frequency_hz=18.9))
+    object.__setattr__(fake, "wheel_hop_eq27_hz", 14.3)
+    (w,) = fake.warnings
+    assert "no pole pair near the wheel-hop estimate" in w

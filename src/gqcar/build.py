@@ -78,6 +78,8 @@ def wheel_hop_mode_near(modes: list[Mode], estimate_hz: float) -> Mode:
 
 HSV_WARN_RATIO = 0.01
 """A first discarded Hankel singular value above this fraction of the largest is reported."""
+HOP_WARN_RATIO = 1.2
+"""A reduced-model hop pair further than this factor from eq. (27) is reported as not the hop."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -150,19 +152,27 @@ class BuildResult:
         mode of G_ii is missing from G_red (the reference vehicle's 18.4 Hz frame
         torsion at order 6).
         """
+        out = []
         hsv = self.hsv
-        if self.order >= hsv.size or hsv[self.order] <= HSV_WARN_RATIO * hsv[0]:
-            return ()
-        better = next(
-            (k for k in range(self.order + 1, hsv.size) if hsv[k] <= HSV_WARN_RATIO * hsv[0]),
-            hsv.size,
-        )
-        return (
-            f"order {self.order} discards a Hankel singular value of {hsv[self.order]:.3g} "
-            f"({100 * hsv[self.order] / hsv[0]:.1f}% of the largest; error bound "
-            f"{self.reduction.error_bound:.3g}): G_red misses a mode of G_ii; order {better} "
-            f"keeps every value above {100 * HSV_WARN_RATIO:g}%",
-        )
+        if self.order < hsv.size and hsv[self.order] > HSV_WARN_RATIO * hsv[0]:
+            better = next(
+                (k for k in range(self.order + 1, hsv.size) if hsv[k] <= HSV_WARN_RATIO * hsv[0]),
+                hsv.size,
+            )
+            out.append(
+                f"order {self.order} discards a Hankel singular value of {hsv[self.order]:.3g} "
+                f"({100 * hsv[self.order] / hsv[0]:.1f}% of the largest; error bound "
+                f"{self.reduction.error_bound:.3g}): G_red misses a mode of G_ii; order {better} "
+                f"keeps every value above {100 * HSV_WARN_RATIO:g}%"
+            )
+        ratio = self.wheel_hop_hz / self.wheel_hop_eq27_hz
+        if not 1 / HOP_WARN_RATIO <= ratio <= HOP_WARN_RATIO:
+            out.append(
+                f"G_red has no pole pair near the wheel-hop estimate of eq. (27) "
+                f"({self.wheel_hop_eq27_hz:.2f} Hz): the nearest, {self.wheel_hop_hz:.2f} Hz, is "
+                f"another mode; the reduction kept that mode instead of the hop: raise the order"
+            )
+        return tuple(out)
 
     @property
     def D_red(self) -> float:

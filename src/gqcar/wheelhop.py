@@ -49,6 +49,8 @@ class WheelHopRow:
     paper_eq27_hz: float
     paper_reduced_hz: float
     car: CarParameters
+    notes: tuple[str, ...] = ()
+    """Doubts from :attr:`gqcar.build.BuildResult.warnings` (e.g. G_red kept no hop pair)."""
 
 
 def wheel_hop_table(
@@ -103,6 +105,7 @@ def wheel_hop_table(
                 paper_eq27_hz=paper[0],
                 paper_reduced_hz=paper[1],
                 car=c,
+                notes=res.warnings,
             )
         )
     return rows
@@ -121,5 +124,11 @@ def format_wheel_hop_table(rows: Sequence[WheelHopRow], wheel: str = "FL") -> st
             f"{r.unsprung_mass_kg:8.2f} {100 * r.scale:6.0f}% {r.eq27_hz:8.2f} {r.reduced_hz:8.2f} "
             f"{r.full_order_hz:8.2f} {r.reference_hz:10.2f} {rel:+9.1f}%   "
             f"{r.paper_eq27_hz:10.1f} {r.paper_reduced_hz:11.1f}"
+            + ("  *" if any("wheel-hop" in n for n in r.notes) else "")
+        )
+    if any(any("wheel-hop" in n for n in r.notes) for r in rows):
+        lines.append(
+            "  * G_red kept another mode instead of the hop (no pole pair near eq. (27)): "
+            "its value is not a wheel hop; raise the order"
         )
     return "\n".join(lines)

@@ -9,7 +9,10 @@ Steps (paper sections 4-10, Appendices C-D), with the Table 2/3 car values:
 3. wheel hop from the poles of G_red and from eq. (27); the classic quarter car;
 4. the errors against the reference vehicle's exact G_11 (the data are its
    simulated step tests);
-5. figures (5, 10, 11, 17), MODEL.json and RESULT.json into DIR.
+5. parametric studies on the recommended model (section 10.1, Figures 12-14):
+   front stiffness +25/+50 %, front and rear damping +50/+100 %, and the
+   unsprung mass 75/100/125 % with Table 4 (section 10.2, Figure 15);
+6. figures (5 with j = 1, 2, 3; 10-15; 17), MODEL.json and RESULT.json into DIR.
 
 If the bundled CSVs are not found (e.g. an installed wheel without the
 repository), they are regenerated from the reference vehicle into DIR/data/fox.
@@ -60,6 +63,66 @@ def regenerate(directory: Path) -> list[Path]:
 
     tests = fox_like().step_tests(dt_s=0.02, duration_s=1.5, force_N=1000.0)
     return write_step_tests_dir(tests, directory)
+
+
+STUDIES = (
+    # (figure file, title, key, values): the paper's section 10.1 (Figures 12-14)
+    # and 10.2 (Figure 15; its Table 4 is printed by wheel_hop_table)
+    ("figure12_front_stiffness.png", "Figure 12: front suspension stiffness",
+     "suspension.stiffness_N_per_mm.front", ("+25%", "+50%")),
+    ("figure13_front_damping.png", "Figure 13: front suspension damping",
+     "suspension.damping_Ns_per_mm.front", ("+50%", "+100%")),
+    ("figure14_rear_damping.png", "Figure 14: rear suspension damping",
+     "suspension.damping_Ns_per_mm.rear", ("+50%", "+100%")),
+    # baseline (100 %) plus two values: the same batch shape as above, one compilation
+    ("figure15_unsprung_mass.png", "Figure 15: front unsprung mass",
+     "unsprung.mass_kg.front", ("75%", "125%")),
+)  # fmt: skip
+
+_UNITS = {"N_per_mm": "N/mm", "Ns_per_mm": "N s/mm", "kg": "kg"}
+
+
+def _unit(key: str) -> str:
+    name = key.split(".")[-2]
+    return next((u for suffix, u in _UNITS.items() if name.endswith(suffix)), "")
+
+
+def _variant_labels(study, key: str) -> list[str]:
+    """``baseline (29.5 N/mm)``, ``+25% (36.9 N/mm)``, ``75% (31.5 kg)`` per variant."""
+    vals = study.values[key]
+    unit = _unit(key)
+    out = []
+    for v, x in enumerate(vals):
+        if v == 0:
+            out.append(f"baseline ({x:.4g} {unit})")
+        elif key.startswith("unsprung.mass"):
+            out.append(f"{100 * x / vals[0]:.0f}% ({x:.4g} {unit})")
+        else:
+            out.append(f"{100 * (x / vals[0] - 1):+.0f}% ({x:.4g} {unit})")
+    return out
+
+
+def _study_table(study, labels: list[str]) -> str:
+    """Per variant: steady state (and its change), resonances/peaks, overshoot, wheel hop."""
+    npk = study.resonance_hz.shape[1]
+    w = max(len(lab) for lab in labels)
+    head = (
+        f"  {'variant':<{w}} {'y_ss m/m':>9} {'d y_ss':>7}"
+        + "".join(f" {'f' + str(k + 1) + ' Hz':>7} {'|G|' + str(k + 1):>6}" for k in range(npk))
+        + f" {'OS %':>6} {'Ts s':>6} {'hop Hz':>7} {'hop_r Hz':>8}"
+    )
+    lines = [head]
+    y0 = study.dc_gain[0]
+    for v, lab in enumerate(labels):
+        s = f"  {lab:<{w}} {study.dc_gain[v]:9.4f} {100 * (study.dc_gain[v] / y0 - 1):+6.2f}%"
+        for k in range(npk):
+            s += f" {study.resonance_hz[v, k]:7.2f} {study.peak_magnitude[v, k]:6.3f}"
+        s += (
+            f" {study.overshoot_pct[v]:6.1f} {study.settling_time_s[v]:6.3f}"
+            f" {study.wheel_hop_hz[v]:7.2f} {study.wheel_hop_reduced_hz[v]:8.2f}"
+        )
+        lines.append(s)
+    return "\n".join(lines)
 
 
 def run(args) -> int:
@@ -140,9 +203,61 @@ def run(args) -> int:
         f"reference vehicle (exact) {cmp.reference_wheel_hop_hz:.2f} Hz"
     )
 
+    print("\n== 5. parametric studies (section 10.1, Figures 12-15; Table 4) ==")
+    from gqcar.study import run_study
+    from gqcar.wheelhop import format_wheel_hop_table, wheel_hop_table
+
+    print(
+        "  G_11 (FL) of the recommended model, Table 2/3 car; full-order poles (hop) and "
+        "G_red order 6 (hop_r);\n  |G| absolute m/m, OS = step overshoot, Ts = 2 % settling, "
+        "d y_ss = steady-state change against the baseline"
+    )
+    studies = []
+    for fname, title, key, values in STUDIES:
+        st = run_study(rec.model, car, [(key, values)], order=6, wheel="FL")
+        labels = _variant_labels(st, key)
+        studies.append((fname, title, key, st, labels))
+        print(f"\n{title} ({key})")
+        print(_study_table(st, labels))
+    dss = {
+        key: float(np.max(np.abs(st.dc_gain / st.dc_gain[0] - 1.0)) * 100.0)
+        for _, _, key, st, _ in studies
+    }
+    print(
+        "\n  steady state: damping changes it by at most "
+        f"{max(dss[k] for k in dss if 'damping' in k):.2g} % (paper 10.1c: unchanged), "
+        f"front stiffness by {dss['suspension.stiffness_N_per_mm.front']:.2g} % "
+        "(10.1a: slightly changed)"
+    )
+    print("\nTable 4: unsprung mass (unsprung.mass_kg.front), eq. (27), G_red poles, exact")
+    print(format_wheel_hop_table(wheel_hop_table(rec.model, car, "FL", reference=ref), "FL"))
+
     figures: list[str] = []
     if not args.no_plots:
-        from gqcar.plots.response import plot_orders, plot_quarter_car, plot_reduction
+        from gqcar.plots.response import (
+            plot_orders,
+            plot_quarter_car,
+            plot_reduction,
+            plot_variants,
+        )
+
+        for fname, title, key, st, labels in studies:
+            # Figure 15 in mass order (75, 100, 125 %); the others baseline first
+            idx = np.argsort(st.values[key]) if key.startswith("unsprung") else range(len(st))
+            responses = {labels[k]: st.response[k] for k in idx}
+            steps = {labels[k]: st.step[k] for k in idx}
+            figures.append(
+                str(
+                    plot_variants(
+                        st.freq_hz,
+                        responses,
+                        st.t_s,
+                        steps,
+                        out / fname,
+                        f"{title}: G_11 (FL), recommended model",
+                    )
+                )
+            )
 
         figures.append(str(plot_reduction(res, out / "figure11_reduction.png")))
         figures.append(str(plot_quarter_car(res, out / "figure17_quarter_car.png", reference=ref)))
@@ -153,6 +268,10 @@ def run(args) -> int:
             plot_fit = None
         if plot_fit is not None:
             figures.append(str(plot_fit(rec, out / "figure05_fit.png")))
+            from gqcar.plots.fit import plot_fit_orders
+
+            # the paper's setting: j = 1, 2, 3 without constraints, the FL and RL tests
+            figures.append(str(plot_fit_orders(tests, (1, 2, 3), out / "figure05_orders.png")))
         print("\nfigures: " + ", ".join(figures))
 
     model_doc = rec.to_model_json()
