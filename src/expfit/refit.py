@@ -9,7 +9,13 @@ optimum to round-off in a few dozen steps.  Any optax optimizer can be passed
 (``optax.adam(1e-2)``, ...); those without a line search need more steps.
 
 :func:`refit_batch` refits many datasets of identical structure (same grid,
-channels, ties, constraints) in one jitted, ``jax.vmap``-ed call.
+channels, ties, constraints) in one jitted call: ``jax.lax.map`` over the
+datasets, ``jax.vmap``-ed over groups of :data:`BATCH_LANES`.  Groups rather
+than one vmap over the whole batch, because (i) under vmap every lane runs
+until the slowest lane's line search ends, and (ii) a single wide vmap of
+this while-loop has hung XLA's CPU runtime here (every run at 100 datasets,
+even with the Eigen-pool workaround of :mod:`expfit._numerics`); groups of 8
+did not, and were faster.
 """
 
 from __future__ import annotations
@@ -125,7 +131,11 @@ def _refit_many(x0, problem, y, group_mean, settings):
             x0_i, Problem(data, problem.structure, problem.omega_max, problem.y_scale), settings
         )
 
-    return jax.vmap(one)(x0, y, group_mean)
+    return jax.lax.map(lambda a: one(*a), (x0, y, group_mean), batch_size=BATCH_LANES)
+
+
+BATCH_LANES = 8
+"""Datasets advanced together (vmapped) inside the sequential lax.map over the batch."""
 
 
 def _problem_like(previous: FitResult, blocks) -> Problem:

@@ -101,7 +101,9 @@ __all__ = [
 N_PEAKS = 3
 """Resonances reported per variant (the paper's G_11 has three: front, rear, wheel hop)."""
 CHUNK = 128
-"""Variants per vmapped kernel call (one compilation; progress after each chunk)."""
+"""Variants per kernel call (one compilation; progress after each chunk)."""
+LANES = 8
+"""Variants vmapped together inside a kernel call."""
 REDUCE_AUTO_MAX = 256
 """``reduce="auto"``: balred per variant up to this many variants."""
 SETTLING_BAND = 0.02
@@ -310,7 +312,9 @@ def _one_variant(body, p, i, s, t):
 
 @jax.jit
 def _kernel(body, params, i, s, t):
-    return jax.vmap(lambda p: _one_variant(body, p, i, s, t))(params)
+    # vmapped in groups of LANES inside a sequential lax.map: one wide vmap of the
+    # eigen-decomposition over a whole chunk has been seen to hang XLA's CPU runtime
+    return jax.lax.map(lambda p: _one_variant(body, p, i, s, t), params, batch_size=LANES)
 
 
 # ----------------------------------------------------------------------------- features
