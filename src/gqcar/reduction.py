@@ -195,18 +195,23 @@ def balancing_projection(sys: StateSpace, order: int, rtol: float = 1e-14) -> Ba
     return BalancingProjection(left=Tl / sc[None, :], right=Tr * sc[:, None], hsv=s)
 
 
-def balanced_truncation(sys: StateSpace, order: int) -> StateSpace:
+def balanced_truncation(
+    sys: StateSpace, order: int, projection: BalancingProjection | None = None
+) -> StateSpace:
     """Moore's balanced truncation (Moore 1981) by the square-root method.
 
     Returns the balanced realisation of order ``order``; D is kept
     (``G_r(inf) = G(inf)``).  Error bound ``||G - G_r||_inf <= 2 sum_{i>r} sigma_i``.
+    ``projection``: a :func:`balancing_projection` of ``sys`` to ``order`` already at hand.
     """
-    P = balancing_projection(sys, order)
+    P = projection if projection is not None else balancing_projection(sys, order)
     Tl, Tr = P.left, P.right
     return StateSpace(Tl @ sys.A @ Tr, Tl @ sys.B, sys.C @ Tr, sys.D)
 
 
-def singular_perturbation(sys: StateSpace, order: int) -> StateSpace:
+def singular_perturbation(
+    sys: StateSpace, order: int, projection: BalancingProjection | None = None
+) -> StateSpace:
     """Singular perturbation approximation of the balanced realisation (Liu & Anderson 1989).
 
     Equivalent to residualising the discarded balanced states
@@ -216,8 +221,9 @@ def singular_perturbation(sys: StateSpace, order: int) -> StateSpace:
     (module docstring).  ``G_r(0) = G(0)`` exactly; a strictly proper G
     gives a generally nonzero ``D_r``.  The result is balanced with gramians
     ``diag(hsv[:r])``.  Needs A nonsingular (true for a stable system).
+    ``projection``: a :func:`balancing_projection` of ``sys`` to ``order`` already at hand.
     """
-    P = balancing_projection(sys, order)
+    P = projection if projection is not None else balancing_projection(sys, order)
     Tl, Tr = P.left, P.right
     lu = scipy.linalg.lu_factor(sys.A)
     AiB = scipy.linalg.lu_solve(lu, sys.B)  # A^-1 B
@@ -362,12 +368,13 @@ def balred(
             s^n numerator term: DC gain unchanged, see :func:`drop_feedthrough`);
             ``"zero_d"`` set D = 0 (DC gain shifts by -D_red).
     """
-    if method == "matchdc":
-        red = singular_perturbation(sys, order)
-    elif method == "truncate":
-        red = balanced_truncation(sys, order)
-    else:
+    if method not in ("matchdc", "truncate"):
         raise ValueError(f"method must be 'matchdc' or 'truncate', got {method!r}")
+    P = balancing_projection(sys, order)  # once: it also carries the Hankel singular values
+    if method == "matchdc":
+        red = singular_perturbation(sys, order, P)
+    else:
+        red = balanced_truncation(sys, order, P)
     D_red = red.D.copy()
     if proper == "keep":
         final = red
@@ -377,7 +384,7 @@ def balred(
         final = drop_feedthrough(red, "zero_d")
     else:
         raise ValueError(f"proper must be 'keep', 'drop' or 'zero_d', got {proper!r}")
-    hsv = hankel_singular_values(sys)
+    hsv = P.hsv
     return BalredResult(
         reduced=final,
         hsv=hsv,

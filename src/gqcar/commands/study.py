@@ -48,7 +48,8 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run, method=None, proper="keep")
 
 
-def _progress(stream=sys.stderr):
+def _progress(stream=None):
+    stream = sys.stderr if stream is None else stream  # at call time: stderr may be replaced
     tty = stream.isatty()
 
     def report(done: int, total: int) -> None:
