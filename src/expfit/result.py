@@ -179,15 +179,7 @@ class FitResult:
             f"{s.get('n_residual')} residual + {s.get('n_jacobian')} Jacobian evaluations, "
             f"cost {self.cost:.6g}; {s.get('message')}"
         )
-        if self.order_selection:
-            lines.append("  order selection (BIC over admissible orders):")
-            lines.append(f"    {'j':>2} {'RSS':>12} {'BIC':>12} {'max NRMSE':>10}  verdict")
-            for row in self.order_selection:
-                mark = "<- chosen" if row.get("chosen") else row.get("verdict", "")
-                lines.append(
-                    f"    {row['n_pairs']:>2} {row['rss']:>12.4g} {row['bic']:>12.5g} "
-                    f"{row['max_nrmse']:>10.3g}  {mark}"
-                )
+        lines += order_selection_lines(self.order_selection)
         for w in self.warnings:
             lines.append(f"  WARNING: {w}")
         return "\n".join(lines)
@@ -261,6 +253,23 @@ class FitResult:
     @classmethod
     def load(cls, path: str | os.PathLike) -> FitResult:
         return cls.from_json(Path(path).read_text())
+
+
+def order_selection_lines(rows) -> list[str]:
+    """The candidate-order table of ``n_pairs="auto"`` as report lines (empty without one)."""
+    if not rows:
+        return []
+    lines = [
+        "  order selection (BIC over admissible orders):",
+        f"    {'j':>2} {'RSS':>12} {'BIC':>12} {'max NRMSE':>10}  verdict",
+    ]
+    for row in rows:
+        mark = "<- chosen" if row.get("chosen") else row.get("verdict", "")
+        lines.append(
+            f"    {row['n_pairs']:>2} {row['rss']:>12.4g} {row['bic']:>12.5g} "
+            f"{row['max_nrmse']:>10.3g}  {mark}"
+        )
+    return lines
 
 
 def write_text_atomic(path: Path, text: str) -> None:

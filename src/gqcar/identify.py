@@ -63,6 +63,7 @@ import numpy as np
 
 import expfit
 from expfit import FitResult
+from expfit.result import order_selection_lines
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
 from gqcar.modal import ModalModel
@@ -150,15 +151,7 @@ class Identified:
             if e not in self.tests.excited:
                 continue
             lines.append(f"    {e:<4} " + "".join(f"{v:>10.2e}" for v in grid[i]))
-        if f.order_selection:
-            lines.append("  order selection (BIC over admissible orders):")
-            lines.append(f"    {'j':>2} {'RSS':>12} {'BIC':>12} {'max NRMSE':>10}  verdict")
-            for row in f.order_selection:
-                mark = "<- chosen" if row.get("chosen") else row.get("verdict", "")
-                lines.append(
-                    f"    {row['n_pairs']:>2} {row['rss']:>12.4g} {row['bic']:>12.5g} "
-                    f"{row['max_nrmse']:>10.3g}  {mark}"
-                )
+        lines += order_selection_lines(f.order_selection)
         s = f.solver
         lines.append(
             f"  solver: {s.get('method', '?')}, {s.get('iterations')} iterations; "
