@@ -3,7 +3,7 @@
 Three routes on the same fitted model of the reference vehicle (data/fox):
 
 1. **gqcar** -- :func:`gqcar.chain.ground_to_body` (state-space interconnection,
-   jax.numpy assembly) + :func:`gqcar.reduction.balred` (scipy, MatchDC); the
+   jax.numpy assembly) + :func:`gqcar.lti.reduction.balred` (scipy, MatchDC); the
    body block (receptance realisation) is built once, outside the loop, since it
    does not depend on the suspension/unsprung parameters.
 2. **python-control** -- the same interconnection with ``control.interconnect``
@@ -49,7 +49,7 @@ HERE = Path(__file__).resolve().parent
 def fitted_model(path: str | None, n_pairs, constraints: bool):
     from gqcar.commands.demo import find_data, step_test_files
     from gqcar.identify import fit_step_tests
-    from gqcar.io_csv import read_step_tests
+    from gqcar.io.steptest_csv import read_step_tests
     from gqcar.modal import ModalModel
     from gqcar.reference import fox_like
 
@@ -62,7 +62,7 @@ def fitted_model(path: str | None, n_pairs, constraints: bool):
 
 def variants(n: int):
     """Front stiffness x front damping grid around Table 2's new suspension."""
-    from gqcar.io_toml import apply_override, default_car_path, get_value, read_car
+    from gqcar.io.car_toml import apply_override, default_car_path, get_value, read_car
 
     base = read_car(default_car_path())
     k0 = float(get_value(base, "suspension.stiffness_N_per_mm.front"))
@@ -89,7 +89,7 @@ def _timeit(fn, cars, repeat: int = 3) -> tuple[float, list]:
 # ------------------------------------------------------------------ routes
 def route_gqcar(model):
     from gqcar.chain import body_state_space, ground_to_body
-    from gqcar.reduction import balred
+    from gqcar.lti.reduction import balred
 
     body = body_state_space(model)
 
@@ -106,8 +106,8 @@ def route_gqcar_jit(model):
 
     from expfit._numerics import numerics
     from gqcar.chain import _susp, _unsp, body_state_space, chain_matrices
-    from gqcar.reduction import singular_perturbation
-    from gqcar.statespace import StateSpace
+    from gqcar.lti.reduction import singular_perturbation
+    from gqcar.lti.statespace import StateSpace
 
     body = tuple(body_state_space(model))
     jitted = jax.jit(chain_matrices)
@@ -129,8 +129,8 @@ def route_gqcar_jit(model):
 def route_control(model):
     import control as ct
 
+    from gqcar.lti.reduction import balred
     from gqcar.receptance import receptance_state_space
-    from gqcar.reduction import balred
 
     try:
         import slycot  # noqa: F401
@@ -189,7 +189,7 @@ def route_control(model):
         G11 = ct.ss(G.A, G.B[:, :1], G.C[:1, :], G.D[:1, :1])
         if have_slycot:
             return ct.balred(G11, 6, method="matchdc")
-        from gqcar.statespace import StateSpace
+        from gqcar.lti.statespace import StateSpace
 
         return balred(StateSpace(G11.A, G11.B, G11.C, G11.D), 6, method="matchdc")
 

@@ -172,9 +172,7 @@ def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
             for i in range(nm_repeats):
                 p, x0, f = problems[i], np.asarray(x0s[i]), lm[i]
                 lm_scaled = f.cost / p.y_scale**2
-                o = opts or dict(
-                    xatol=1e-8, fatol=1e-10 * lm_scaled, maxiter=20000, maxfev=20000
-                )
+                o = opts or dict(xatol=1e-8, fatol=1e-10 * lm_scaled, maxiter=20000, maxfev=20000)
 
                 def fun(x, p=p):
                     return float(cost_jit(x, p))
@@ -228,9 +226,7 @@ def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
         pairs=3,
         repeats=repeats,
         estimate_median_s=float(np.median(est_times)),
-        estimate_max_rel_err=float(
-            np.median([rel_err(s, w, s_true, w_true) for s, w in starts])
-        ),
+        estimate_max_rel_err=float(np.median([rel_err(s, w, s_true, w_true) for s, w in starts])),
         lm_compile_s=first_s - lm_med,
         lm_first_call_s=first_s,
         lm_median_s=lm_med,
@@ -431,48 +427,66 @@ def main() -> None:
     p = paper_case(repeats, nm_repeats)
     results["paper_case"] = p
     print("## 16 channels x 76 samples, j = 3, from the Appendix B estimate\n")
-    print(f"LM ({p['repeats']} fresh noise draws; compile {p['lm_compile_s']:.2f} s, first call "
-          f"{p['lm_first_call_s']:.2f} s; Appendix B estimate {ms(p['estimate_median_s'])} ms, "
-          f"not included; one jitted cost evaluation via scipy's call path "
-          f"{1e6 * p['cost_eval_s']:.0f} us)\n")
-    print("| method | time per fit (ms, median) | iterations | residual evals | Jacobian evals "
-          "| final cost / LM cost | max rel. diff of sigma, omega vs LM "
-          "| LM speed-up: fit / solver only |")
+    print(
+        f"LM ({p['repeats']} fresh noise draws; compile {p['lm_compile_s']:.2f} s, first call "
+        f"{p['lm_first_call_s']:.2f} s; Appendix B estimate {ms(p['estimate_median_s'])} ms, "
+        f"not included; one jitted cost evaluation via scipy's call path "
+        f"{1e6 * p['cost_eval_s']:.0f} us)\n"
+    )
+    print(
+        "| method | time per fit (ms, median) | iterations | residual evals | Jacobian evals "
+        "| final cost / LM cost | max rel. diff of sigma, omega vs LM "
+        "| LM speed-up: fit / solver only |"
+    )
     print("|---|---|---|---|---|---|---|---|")
-    print(f"| expfit.fit (LM) | {ms(p['lm_median_s'])} | {p['lm_iterations_median']:g} "
-          f"(max {p['lm_iterations_max']}) | {p['lm_n_residual_median']:g} (max "
-          f"{p['lm_n_residual_max']}) | {p['lm_n_jacobian_median']:g} (max "
-          f"{p['lm_n_jacobian_max']}) | 1 | 0 | 1 |")
-    print(f"| LM solver only (jitted loop, no statistics) | {ms(p['lm_solver_only_median_s'])} "
-          f"| same | same | same | 1 | 0 | 1 |")
+    print(
+        f"| expfit.fit (LM) | {ms(p['lm_median_s'])} | {p['lm_iterations_median']:g} "
+        f"(max {p['lm_iterations_max']}) | {p['lm_n_residual_median']:g} (max "
+        f"{p['lm_n_residual_max']}) | {p['lm_n_jacobian_median']:g} (max "
+        f"{p['lm_n_jacobian_max']}) | 1 | 0 | 1 |"
+    )
+    print(
+        f"| LM solver only (jitted loop, no statistics) | {ms(p['lm_solver_only_median_s'])} "
+        f"| same | same | same | 1 | 0 | 1 |"
+    )
     for name, r in p["nelder_mead"].items():
-        print(f"| Nelder-Mead, {name} ({r['repeats']} draws) | {ms(r['median_s'])} | "
-              f"{r['nit_median']:g} | {r['nfev_median']:g} | - | {r['cost_over_lm_median']:.6g} "
-              f"(max {r['cost_over_lm_max']:.6g}) | {r['max_rel_param_diff_vs_lm_median']:.2g} "
-              f"| {r['speedup_lm']:.0f}x / {r['speedup_lm_solver_only']:.0f}x |")
+        print(
+            f"| Nelder-Mead, {name} ({r['repeats']} draws) | {ms(r['median_s'])} | "
+            f"{r['nit_median']:g} | {r['nfev_median']:g} | - | {r['cost_over_lm_median']:.6g} "
+            f"(max {r['cost_over_lm_max']:.6g}) | {r['max_rel_param_diff_vs_lm_median']:.2g} "
+            f"| {r['speedup_lm']:.0f}x / {r['speedup_lm_solver_only']:.0f}x |"
+        )
     nm0 = p["nelder_mead"]["fminsearch defaults"]
     status = "; ".join(p["lm_status"])
-    print(f"\nLM converged on {p['lm_converged']}/{p['repeats']} draws ({status}); median max "
-          f"relative error of sigma, omega vs truth {p['lm_max_rel_err_vs_truth_median']:.2g} "
-          f"(Appendix B start: {p['estimate_max_rel_err']:.2g}).")
+    print(
+        f"\nLM converged on {p['lm_converged']}/{p['repeats']} draws ({status}); median max "
+        f"relative error of sigma, omega vs truth {p['lm_max_rel_err_vs_truth_median']:.2g} "
+        f"(Appendix B start: {p['estimate_max_rel_err']:.2g})."
+    )
     nmt = p["nelder_mead"]["tight"]
-    print(f"Targets: >= 50x faster than Nelder-Mead per fit (expfit.fit / solver only): "
-          f"{nm0['speedup_lm']:.0f}x / {nm0['speedup_lm_solver_only']:.0f}x (fminsearch "
-          f"defaults), {nmt['speedup_lm']:.0f}x / {nmt['speedup_lm_solver_only']:.0f}x (tight) -> "
-          f"{'met' if nm0['speedup_lm'] >= 50 else 'NOT met'} for expfit.fit; "
-          f"<= 20 objective evaluations "
-          f"(residual + Jacobian, worst draw): {p['lm_objective_evals_max']} -> "
-          f"{'met' if p['lm_objective_evals_max'] <= 20 else 'NOT met'}.")
-    print(f"Nelder-Mead not converged (hit its evaluation cap): defaults "
-          f"{nm0['not_converged']}/{nm0['repeats']}, tight "
-          f"{p['nelder_mead']['tight']['not_converged']}/{p['nelder_mead']['tight']['repeats']}.\n")
+    print(
+        f"Targets: >= 50x faster than Nelder-Mead per fit (expfit.fit / solver only): "
+        f"{nm0['speedup_lm']:.0f}x / {nm0['speedup_lm_solver_only']:.0f}x (fminsearch "
+        f"defaults), {nmt['speedup_lm']:.0f}x / {nmt['speedup_lm_solver_only']:.0f}x (tight) -> "
+        f"{'met' if nm0['speedup_lm'] >= 50 else 'NOT met'} for expfit.fit; "
+        f"<= 20 objective evaluations "
+        f"(residual + Jacobian, worst draw): {p['lm_objective_evals_max']} -> "
+        f"{'met' if p['lm_objective_evals_max'] <= 20 else 'NOT met'}."
+    )
+    print(
+        f"Nelder-Mead not converged (hit its evaluation cap): defaults "
+        f"{nm0['not_converged']}/{nm0['repeats']}, tight "
+        f"{p['nelder_mead']['tight']['not_converged']}/{p['nelder_mead']['tight']['repeats']}.\n"
+    )
 
     # 2 -------------------------------------------------------------------
     cases = [(16, 76, 3), (16, 1000, 3), (64, 1000, 5), (256, 2000, 10), (256, 10000, 10)]
     rows = []
     print("## Scaling (each case in a fresh process)\n")
-    print("| channels | samples | pairs | T (ms) | compile (s) | time per fit (ms) | iterations "
-          "| residual / Jacobian evals | converged | max rel. err vs truth | Appendix B (s) |")
+    print(
+        "| channels | samples | pairs | T (ms) | compile (s) | time per fit (ms) | iterations "
+        "| residual / Jacobian evals | converged | max rel. err vs truth | Appendix B (s) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for m, n, j in cases:
         if args.quick and (m, n, j) == cases[-1]:
@@ -488,17 +502,21 @@ def main() -> None:
             continue
         found = r["estimate_pairs_found"]
         pad = "" if found == j else f" (found {found}/{j} pairs, rest padded as expfit.fit does)"
-        print(f"| {m} | {n} | {j} | {1e3 * r['step_s']:.3g} | {r['compile_s']:.2f} | "
-              f"{ms(r['median_s'])} | {r['iterations']} | {r['n_residual']} / {r['n_jacobian']} "
-              f"| {r['converged']} | {r['max_rel_err_vs_truth']:.2g} | "
-              f"{r['estimate_s']:.2f}{pad} |",
-              flush=True)
+        print(
+            f"| {m} | {n} | {j} | {1e3 * r['step_s']:.3g} | {r['compile_s']:.2f} | "
+            f"{ms(r['median_s'])} | {r['iterations']} | {r['n_residual']} / {r['n_jacobian']} "
+            f"| {r['converged']} | {r['max_rel_err_vs_truth']:.2g} | "
+            f"{r['estimate_s']:.2f}{pad} |",
+            flush=True,
+        )
     results["scaling"] = rows
 
     # 3 -------------------------------------------------------------------
     print("\n## Batched refit (expfit.refit_batch, 16 x 76, j = 3, optax L-BFGS)\n")
-    print("| datasets | chunk | compile (s) | call after compile (s) | datasets / s "
-          "| steps median (max) | converged |")
+    print(
+        "| datasets | chunk | compile (s) | call after compile (s) | datasets / s "
+        "| steps median (max) | converged |"
+    )
     print("|---|---|---|---|---|---|---|")
     refits = []
     for D in (10, 100):
@@ -510,12 +528,18 @@ def main() -> None:
         refits.append(dict(datasets=D, attempts=attempts))
         for a in attempts:
             if "datasets_per_s" in a:
-                print(f"| {D} | {a['chunk']} | {a['compile_s']:.2f} | {a['call_s']:.3g} | "
-                      f"{a['datasets_per_s']:.0f} | {a['steps_median']:g} ({a['steps_max']}) | "
-                      f"{a['converged']}/{D} |", flush=True)
+                print(
+                    f"| {D} | {a['chunk']} | {a['compile_s']:.2f} | {a['call_s']:.3g} | "
+                    f"{a['datasets_per_s']:.0f} | {a['steps_median']:g} ({a['steps_max']}) | "
+                    f"{a['converged']}/{D} |",
+                    flush=True,
+                )
             elif a.get("timed_out"):
-                print(f"| {D} | {'25' if a is not attempts[0] else D} | timed out after "
-                      f"{a['timeout_s']:.0f} s | | | | |", flush=True)
+                print(
+                    f"| {D} | {'25' if a is not attempts[0] else D} | timed out after "
+                    f"{a['timeout_s']:.0f} s | | | | |",
+                    flush=True,
+                )
             else:
                 print(f"| {D} | | error: {a.get('error')} | | | | |", flush=True)
     results["refit_batch"] = refits

@@ -98,8 +98,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from gqcar.commands.demo import find_data, step_test_files
-    from gqcar.io_csv import read_step_tests
-    from gqcar.io_toml import default_car_path, read_car
+    from gqcar.io.car_toml import default_car_path, read_car
+    from gqcar.io.steptest_csv import read_step_tests
     from gqcar.reference import fox_like
 
     ref = fox_like()

@@ -166,8 +166,8 @@ def test_figures(setup, tmp_path):
 def test_reduction_warns_when_a_large_hankel_value_is_discarded():
     """A first-order-plus-resonance system reduced below its minimal order says so."""
     from gqcar.build import HSV_WARN_RATIO, BuildResult
-    from gqcar.reduction import balred
-    from gqcar.statespace import StateSpace
+    from gqcar.lti.reduction import balred
+    from gqcar.lti.statespace import StateSpace
 
     # two well separated, equally strong modes: order 2 must drop one (HSV ratio ~ 1)
     A = np.diag([-1.0, -50.0])

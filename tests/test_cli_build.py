@@ -10,7 +10,7 @@ import pytest
 
 from gqcar.build import build
 from gqcar.cli import main
-from gqcar.io_toml import default_car_path, read_car
+from gqcar.io.car_toml import default_car_path, read_car
 
 _spec = importlib.util.spec_from_file_location(
     "_synthetic_car_c", Path(__file__).with_name("test_receptance.py")
@@ -162,7 +162,7 @@ def test_plot_writes_figures(model_json, tmp_path):
 
 def test_demo_regenerates_missing_data(tmp_path):
     from gqcar.commands.demo import find_data, regenerate, step_test_files
-    from gqcar.io_csv import read_step_tests
+    from gqcar.io.steptest_csv import read_step_tests
 
     paths = regenerate(tmp_path / "data" / "fox")
     assert [p.name for p in paths] == [f"step_{c}.csv" for c in ("FL", "FR", "RL", "RR")]

@@ -86,7 +86,7 @@ def test_simulate_half_round_trip(tmp_path, capsys):
     d = tmp_path / "sim"
     argv = ["simulate", "--corners", "FL,RL", "--pretrigger", "0.1", "--offsets", "1,2,3,4"]
     assert main([*argv, "--force", "950", "-o", str(d)]) == 0
-    from gqcar.io_csv import read_step_tests
+    from gqcar.io.steptest_csv import read_step_tests
 
     tests = read_step_tests(d)
     assert tests.is_half and tests["RL"].force_N == pytest.approx(950.0)

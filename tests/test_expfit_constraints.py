@@ -24,8 +24,9 @@ def _v0(f):
 
 def test_zero_initial_displacement_and_velocity():
     t, Y = _noisy()
-    f = expfit.fit(t, Y, 3, zero_initial_displacement=True, zero_initial_velocity=True,
-                   initial=(SIGMA, OMEGA))
+    f = expfit.fit(
+        t, Y, 3, zero_initial_displacement=True, zero_initial_velocity=True, initial=(SIGMA, OMEGA)
+    )
     scale = np.max(np.abs(f.coefficients))
     assert np.max(np.abs(_x0(f))) < 1e-10 * scale
     assert np.max(np.abs(_v0(f))) < 1e-10 * scale * np.max(f.omega)
@@ -46,8 +47,14 @@ def test_ties_on_one_grid():
         for c in g[1:]:
             np.testing.assert_allclose(R[c], R[g[0]], rtol=0, atol=1e-10 * np.max(np.abs(R)))
     # a group's shared row is the least-squares fit to the group's mean curve
-    Q = np.column_stack([np.ones_like(t)] + [fn(w * t) * np.exp(-s * t)
-                        for s, w in zip(f.sigma, f.omega, strict=True) for fn in (np.sin, np.cos)])
+    Q = np.column_stack(
+        [np.ones_like(t)]
+        + [
+            fn(w * t) * np.exp(-s * t)
+            for s, w in zip(f.sigma, f.omega, strict=True)
+            for fn in (np.sin, np.cos)
+        ]
+    )
     ref = np.linalg.lstsq(Q, Y[list(groups[1])].mean(axis=0), rcond=None)[0]
     np.testing.assert_allclose(R[2], ref, rtol=1e-8, atol=1e-10)
     assert f.constraints["tie_groups"] == [list(g) for g in groups]
@@ -56,9 +63,15 @@ def test_ties_on_one_grid():
 def test_ties_across_grids_with_constraints():
     t1, Y1 = _noisy(seed=1, m=4)
     t2, Y2 = _noisy(seed=1, m=4, n=60)  # same system, a shorter record
-    f = expfit.fit([t1, t2], [Y1, Y2], 3, tie_groups=[(0, 4), (1, 5)],
-                   zero_initial_displacement=True, zero_initial_velocity=True,
-                   initial=(SIGMA, OMEGA))
+    f = expfit.fit(
+        [t1, t2],
+        [Y1, Y2],
+        3,
+        tie_groups=[(0, 4), (1, 5)],
+        zero_initial_displacement=True,
+        zero_initial_velocity=True,
+        initial=(SIGMA, OMEGA),
+    )
     R = f.coefficients
     scale = np.max(np.abs(R))
     np.testing.assert_allclose(R[4], R[0], rtol=0, atol=1e-10 * scale)

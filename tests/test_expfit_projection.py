@@ -57,8 +57,14 @@ def test_projection_equals_independent_least_squares():
         s, w = (np.asarray(a) for a in to_physical(x, p.omega_max))
     t, Y = synth(seed=3)
     Y = Y + 0.05 * np.random.default_rng(0).normal(size=Y.shape)
-    Q = np.column_stack([np.ones_like(t)] + [f(wk * t) * np.exp(-sk * t)
-                        for sk, wk in zip(s, w, strict=True) for f in (np.sin, np.cos)])
+    Q = np.column_stack(
+        [np.ones_like(t)]
+        + [
+            f(wk * t) * np.exp(-sk * t)
+            for sk, wk in zip(s, w, strict=True)
+            for f in (np.sin, np.cos)
+        ]
+    )
     R_ref = np.linalg.lstsq(Q, Y.T, rcond=None)[0].T
     np.testing.assert_allclose(R, R_ref, rtol=1e-9, atol=1e-11)
     np.testing.assert_allclose(r, Y - R_ref @ Q.T, rtol=1e-9, atol=1e-11)
@@ -66,8 +72,11 @@ def test_projection_equals_independent_least_squares():
 
 def test_grad_and_jacfwd_match_central_differences():
     with expfit.numerics():
-        for kw in ({}, {"zero_displacement": True, "zero_velocity": True},
-                   {"tie_groups": [(1, 4), (2, 8, 9)]}):
+        for kw in (
+            {},
+            {"zero_displacement": True, "zero_velocity": True},
+            {"tie_groups": [(1, 4), (2, 8, 9)]},
+        ):
             p = _problem(**kw)
             x = _x(p)
             g = np.asarray(jax.jit(jax.grad(cost))(x, p))

@@ -27,8 +27,11 @@ def _rel(a, b):
 def test_refit_from_perturbed_start_reaches_lm_optimum(noisy):
     t, Ys = noisy
     lm = expfit.fit(t, Ys[0], 3)
-    start = dataclasses.replace(lm, sigma=lm.sigma * np.array([1.2, 0.85, 1.1]),
-                                omega=lm.omega * np.array([1.02, 0.98, 1.01]))
+    start = dataclasses.replace(
+        lm,
+        sigma=lm.sigma * np.array([1.2, 0.85, 1.1]),
+        omega=lm.omega * np.array([1.02, 0.98, 1.01]),
+    )
     r = expfit.refit(start, t, Ys[0])
     assert r.converged, r.solver
     assert _rel(r.sigma, lm.sigma) < 1e-6 and _rel(r.omega, lm.omega) < 1e-6

@@ -10,15 +10,31 @@ from expfit.result import FitResult
 
 
 def _assert_same(a: FitResult, b: FitResult):
-    for name in ("sigma", "omega", "coefficients", "covariance", "nrmse", "r2",
-                 "initial_sigma", "initial_omega"):
+    for name in (
+        "sigma",
+        "omega",
+        "coefficients",
+        "covariance",
+        "nrmse",
+        "r2",
+        "initial_sigma",
+        "initial_omega",
+    ):
         x, y = getattr(a, name), getattr(b, name)
         assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
     for xs, ys in ((a.times, b.times), (a.data, b.data)):
         pairs = zip(xs, ys, strict=True)
         assert all(x.tobytes() == y.tobytes() and x.shape == y.shape for x, y in pairs)
-    for name in ("cost", "noise_std", "n_observations", "n_parameters", "solver", "constraints",
-                 "warnings", "info"):
+    for name in (
+        "cost",
+        "noise_std",
+        "n_observations",
+        "n_parameters",
+        "solver",
+        "constraints",
+        "warnings",
+        "info",
+    ):
         assert getattr(a, name) == getattr(b, name), name
 
 
@@ -41,8 +57,9 @@ def test_evaluate_matches_noise_free_data_anywhere():
     np.testing.assert_allclose(f.evaluate(t), Y, rtol=0, atol=1e-9 * np.max(np.abs(Y)))
     t_fine = np.linspace(0, 1.5, 301)
     R = np.random.default_rng(12).normal(size=(16, 7))  # the generator's coefficients
-    np.testing.assert_allclose(f.evaluate(t_fine), model(t_fine, R, SIGMA, OMEGA),
-                               rtol=0, atol=1e-8 * np.max(np.abs(Y)))
+    np.testing.assert_allclose(
+        f.evaluate(t_fine), model(t_fine, R, SIGMA, OMEGA), rtol=0, atol=1e-8 * np.max(np.abs(Y))
+    )
     assert f.residuals[0].shape == Y.shape and np.all(f.r2 > 1 - 1e-12)
 
 

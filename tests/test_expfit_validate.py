@@ -66,8 +66,11 @@ def test_zero_or_constant_channel(row, what):
 
 @pytest.mark.parametrize(
     "t_shape, y_shape, match",
-    [((76, 1), (4, 76), "1-D"), ((76,), (4, 75), r"shape \(channels, 76\)"),
-     ((76,), (2, 4, 76), r"shape \(channels, 76\)")],
+    [
+        ((76, 1), (4, 76), "1-D"),
+        ((76,), (4, 75), r"shape \(channels, 76\)"),
+        ((76,), (2, 4, 76), r"shape \(channels, 76\)"),
+    ],
 )
 def test_wrong_shapes(t_shape, y_shape, match):
     with pytest.raises(ValueError, match=match):
@@ -82,9 +85,14 @@ def test_block_lists_must_match():
 
 @pytest.mark.parametrize(
     "groups, match",
-    [([(0, 9)], "names channel 9"), ([(0, 1), (1, 2)], "also in tie group 0"),
-     ([(0, 0)], "twice"), ([(2,)], "at least two"), ([(0, 1.5)], "not a channel"),
-     ("01", "sequence")],
+    [
+        ([(0, 9)], "names channel 9"),
+        ([(0, 1), (1, 2)], "also in tie group 0"),
+        ([(0, 0)], "twice"),
+        ([(2,)], "at least two"),
+        ([(0, 1.5)], "not a channel"),
+        ("01", "sequence"),
+    ],
 )
 def test_bad_tie_groups(groups, match):
     t, Y = _data()

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from gqcar.identify import _merge_groups, fit_step_tests
-from gqcar.io_csv import read_step_tests
+from gqcar.io.steptest_csv import read_step_tests
 from gqcar.modal import ModalModel
 from gqcar.reference import fox_like
 from gqcar.steptests import StepTests

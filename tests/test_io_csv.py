@@ -7,10 +7,10 @@ import os
 import numpy as np
 import pytest
 
-import gqcar.io_csv as io_csv
+import gqcar.io.steptest_csv as io_csv
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError, InputWarning
-from gqcar.io_csv import read_step_tests, write_step_tests, write_step_tests_dir
+from gqcar.io.steptest_csv import read_step_tests, write_step_tests, write_step_tests_dir
 from gqcar.steptests import StepTest, StepTests
 
 HEADER = "excited,time_s,force_N,FL_mm,FR_mm,RL_mm,RR_mm"

@@ -8,9 +8,9 @@ import re
 import numpy as np
 import pytest
 
-import gqcar.io_csv as io_csv
+import gqcar.io.steptest_csv as io_csv
 from gqcar.errors import InputError
-from gqcar.io_toml import (
+from gqcar.io.car_toml import (
     PARAMETER_KEYS,
     apply_override,
     car_to_toml,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from gqcar.reduction import (
+from gqcar.lti.reduction import (
     balanced_truncation,
     balancing_projection,
     balred,
@@ -17,7 +17,7 @@ from gqcar.reduction import (
     psd_factor,
     singular_perturbation,
 )
-from gqcar.statespace import StateSpace
+from gqcar.lti.statespace import StateSpace
 
 
 def _rss(n: int, seed: int, p: int = 1, m: int = 1) -> StateSpace:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from gqcar.statespace import StateSpace
+from gqcar.lti.statespace import StateSpace
 
 
 def _random_stable(n: int, seed: int, d: float = 0.0) -> StateSpace:

@@ -27,7 +27,7 @@ from gqcar.build import build
 from gqcar.commands.demo import find_data, step_test_files
 from gqcar.corners import CORNERS
 from gqcar.identify import fit_step_tests
-from gqcar.io_csv import read_step_tests
+from gqcar.io.steptest_csv import read_step_tests
 from gqcar.params import paper_baseline
 from gqcar.reference import fox_like
 from gqcar.validation import compare_build
@@ -88,7 +88,7 @@ def test_order6_within_three_percent_below_the_frame_mode(built, ref):
 
 
 def test_order6_miss_is_the_reduction_not_the_fit(comparison, built, ref):
-    from gqcar.reduction import balred
+    from gqcar.lti.reduction import balred
     from gqcar.validation import frequency_grid
 
     # the fit's own full-order G_11 is far inside the criterion

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from gqcar.identify import fit_step_tests
-from gqcar.io_csv import read_step_tests
+from gqcar.io.steptest_csv import read_step_tests
 from gqcar.params import paper_baseline
 from gqcar.reference import fox_like
 from gqcar.wheelhop import format_wheel_hop_table, wheel_hop_table

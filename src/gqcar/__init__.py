@@ -10,7 +10,7 @@ Data flow (one module per step)::
 ``reference`` is a flexible-frame full-car model that stands in for the
 paper's Adams model: it produces the step tests and the exact G(s) every
 result is checked against.  Units are SI inside; the TOML and CSV
-boundaries (N/mm, N s/mm, mm) are converted in ``io_toml`` and ``io_csv``.
+boundaries (N/mm, N s/mm, mm) are converted in :mod:`gqcar.io`.
 """
 
 import expfit._numerics  # noqa: F401  (float64 context + XLA workaround before any JAX use)

@@ -41,11 +41,11 @@ import numpy as np
 
 from gqcar.chain import chain_frequency_response, ground_to_body
 from gqcar.corners import CORNERS, corner_index
+from gqcar.lti.reduction import BalredResult, balred
+from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import Mode, QuarterCar, modes_of
-from gqcar.reduction import BalredResult, balred
-from gqcar.statespace import StateSpace
 
 FORMAT = "gqcar.Result/1"
 
@@ -93,7 +93,7 @@ class BuildResult:
         G_ii: the SISO element for ``wheel``.
         full_order: state dimension of G (and of G_ii's realisation).
         dc_gain: G_ii(0).
-        reduction: the :class:`gqcar.reduction.BalredResult` (hsv, D_red, ...).
+        reduction: the :class:`gqcar.lti.reduction.BalredResult` (hsv, D_red, ...).
         reduced: the reduced model G_red (after the ``proper`` choice).
         num, den: its transfer function, descending powers of s, den monic.
         modes: complex pole pairs of G_red (natural frequency Hz, damping ratio).

@@ -63,10 +63,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from expfit._numerics import in_numerics
+from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters, Suspension, Unsprung
 from gqcar.receptance import receptance_frequency_response, receptance_state_space
-from gqcar.statespace import StateSpace
 
 Stage = Literal["H", "Hf", "Hn", "G"]
 
@@ -278,9 +278,7 @@ def ground_to_body(
     b = _as_body(model)
     if not unsprung:
         return _to_ss(_hn_jit(b, *_susp(car.test), *_susp(car.suspension)))
-    return _to_ss(
-        _chain_jit(b, *_susp(car.test), *_susp(car.suspension), *_unsp(car.unsprung))
-    )
+    return _to_ss(_chain_jit(b, *_susp(car.test), *_susp(car.suspension), *_unsp(car.unsprung)))
 
 
 # ------------------------------------------------------------- frequency domain

@@ -2,7 +2,7 @@
 
 The boundary (TOML, CLI) speaks N/mm and N s/mm; everything in here is N/m,
 N s/m and kg.  The conversion happens in exactly one place,
-``gqcar.io_toml`` (``_to_si``, ``_from_si``).
+``gqcar.io.car_toml`` (``_to_si``, ``_from_si``).
 """
 
 from __future__ import annotations

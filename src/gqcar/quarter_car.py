@@ -37,8 +37,8 @@ from typing import NamedTuple
 import numpy as np
 
 from gqcar.corners import FRONT_REAR, corner_index
+from gqcar.lti.statespace import StateSpace
 from gqcar.params import N_PER_MM, CarParameters
-from gqcar.statespace import StateSpace
 
 PAPER_SPRUNG_MASS_KG = 548.0 / 4.0
 """Table 7: a quarter of the 548 kg sprung mass (Appendix D)."""

@@ -42,8 +42,8 @@ from typing import Literal
 
 import numpy as np
 
+from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
-from gqcar.statespace import StateSpace
 
 ZERO_RTOL = 1e-9
 """A feedthrough below this fraction of its natural scale is treated as exactly zero."""

@@ -12,7 +12,7 @@ the body response ``G_ii`` at one wheel (eq. 25), per variant:
 Variants
 --------
 ``vary`` is a list of ``(key, values)``; ``key`` is a dotted TOML key
-(:data:`gqcar.io_toml.PARAMETER_KEYS`), ``values`` numbers in the TOML's units
+(:data:`gqcar.io.car_toml.PARAMETER_KEYS`), ``values`` numbers in the TOML's units
 (N/mm, N s/mm, kg) or strings:
 
 * ``"29.5"`` -- an absolute value;
@@ -49,7 +49,7 @@ What is reported (the reduction)
   undamped natural frequency ``|lambda| / 2 pi`` -- the definition of
   :meth:`gqcar.reference.ReferenceVehicle.wheel_hop_hz`.
 * ``wheel_hop_reduced_hz``: the wheel-hop pole of the balanced reduced model of
-  ``G_ii`` of order ``order`` (:func:`gqcar.reduction.balred`, 'MatchDC'; the pair
+  ``G_ii`` of order ``order`` (:func:`gqcar.lti.reduction.balred`, 'MatchDC'; the pair
   nearest the eq. (27) estimate, :func:`gqcar.build.wheel_hop_mode_near`) -- the
   number ``gqcar build`` reports.  balred is numpy (two Lyapunov solves per
   variant, ~3 ms), so it runs only when ``reduce=True`` or, with ``reduce="auto"``, for at most
@@ -76,12 +76,12 @@ from expfit._numerics import numerics
 from gqcar.chain import BodyMatrices, body_state_space, chain_matrices
 from gqcar.corners import CORNERS, corner_index
 from gqcar.errors import InputError
-from gqcar.io_toml import apply_override, get_value
+from gqcar.io.car_toml import apply_override, get_value
+from gqcar.lti.reduction import balred
+from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar, modes_of
-from gqcar.reduction import balred
-from gqcar.statespace import StateSpace
 
 __all__ = [
     "CHUNK",

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from gqcar.corners import FRONT_REAR, corner_index
-from gqcar.io_toml import apply_override, get_value
+from gqcar.io.car_toml import apply_override, get_value
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar

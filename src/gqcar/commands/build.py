@@ -86,8 +86,8 @@ def settings(args, car) -> tuple[int, str, str]:
 
 def run(args) -> int:
     from gqcar.build import build
-    from gqcar.io_csv import atomic_write_text
-    from gqcar.io_toml import read_car
+    from gqcar.io.car_toml import read_car
+    from gqcar.io.steptest_csv import atomic_write_text
 
     model = read_model(args.model)
     car = read_car(args.car)

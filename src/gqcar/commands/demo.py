@@ -58,7 +58,7 @@ def step_test_files(directory: Path) -> list[Path]:
 
 def regenerate(directory: Path) -> list[Path]:
     """The bundled data set: reference vehicle, T = 0.02 s, 1.5 s, 1 kN, noise-free."""
-    from gqcar.io_csv import write_step_tests_dir
+    from gqcar.io.steptest_csv import write_step_tests_dir
     from gqcar.reference import fox_like
 
     tests = fox_like().step_tests(dt_s=0.02, duration_s=1.5, force_N=1000.0)
@@ -129,8 +129,8 @@ def run(args) -> int:
     import numpy as np
 
     from gqcar.build import build, frequency_domain_g_ii
-    from gqcar.io_csv import atomic_write_text, read_step_tests
-    from gqcar.io_toml import default_car_path, read_car
+    from gqcar.io.car_toml import default_car_path, read_car
+    from gqcar.io.steptest_csv import atomic_write_text, read_step_tests
     from gqcar.reference import fox_like
     from gqcar.validation import compare_build, frequency_grid
 

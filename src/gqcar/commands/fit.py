@@ -63,7 +63,7 @@ def run(args) -> int:
         raise InputError(f"{args.plot}: directory {Path(args.plot).parent} does not exist")
 
     from gqcar.identify import fit_step_tests
-    from gqcar.io_csv import atomic_write_text, read_step_tests
+    from gqcar.io.steptest_csv import atomic_write_text, read_step_tests
 
     tests = read_step_tests(args.csv)
     try:

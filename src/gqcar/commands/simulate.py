@@ -2,7 +2,7 @@
 
 The reference vehicle (:mod:`gqcar.reference`) is sampled exactly (zero-order
 hold of a step, no ODE integrator), then written as a test rig would record it
-(:func:`gqcar.io_csv.write_step_tests_dir`): optional pre-trigger rows, static
+(:func:`gqcar.io.steptest_csv.write_step_tests_dir`): optional pre-trigger rows, static
 offsets, Gaussian noise on the displacements and on the force.  One file per
 test, ``step_<corner>.csv``, each written atomically.
 
@@ -102,7 +102,7 @@ def run(args) -> int:
         corners=corners,
         source=f"reference:{args.vehicle}",
     )
-    from gqcar.io_csv import write_step_tests_dir
+    from gqcar.io.steptest_csv import write_step_tests_dir
 
     paths = write_step_tests_dir(
         tests,

@@ -70,7 +70,7 @@ def _short_label(label: str) -> str:
 
 def run(args) -> int:
     from gqcar.commands.build import read_model, settings
-    from gqcar.io_toml import read_car
+    from gqcar.io.car_toml import read_car
     from gqcar.study import parse_vary, run_study
 
     model = read_model(args.model)
@@ -87,7 +87,7 @@ def run(args) -> int:
     except ValueError as e:  # e.g. a model fitted without constraints
         raise InputError(f"{args.model}: {str(e).splitlines()[0]}") from None
 
-    from gqcar.io_csv import atomic_write_text
+    from gqcar.io.steptest_csv import atomic_write_text
     from gqcar.plots.response import plot_variants
 
     out.mkdir(parents=True, exist_ok=True)

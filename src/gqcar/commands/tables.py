@@ -40,7 +40,7 @@ def run(args) -> int:
         tests = vehicle.step_tests(0.02, 1.5, 1000.0)
         where = f"reference:{args.vehicle} simulated, T = 0.02 s, 1.5 s, 1 kN"
     else:
-        from gqcar.io_csv import read_step_tests
+        from gqcar.io.steptest_csv import read_step_tests
 
         tests = read_step_tests(args.data)
         where = args.data

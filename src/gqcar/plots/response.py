@@ -202,7 +202,7 @@ def plot_orders(result, path, orders=range(2, 11), f_hz=F_HZ) -> Path:
 
 
 def _orders_figure(plt, result, orders, f_hz):
-    from gqcar.reduction import balred
+    from gqcar.lti.reduction import balred
 
     f = np.asarray(f_hz, float)
     s = 2j * np.pi * f

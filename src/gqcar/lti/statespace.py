@@ -8,7 +8,7 @@ function as descending polynomial coefficients (``to_tf``, via the poles and
 the transmission zeros, the pole-zero-gain route rather than the
 characteristic-polynomial trick of :func:`scipy.signal.ss2tf`), sub-systems
 and Bode data.  The model-order reduction of the paper's section 8 lives in
-:mod:`gqcar.reduction`.
+:mod:`gqcar.lti.reduction`.
 """
 
 from __future__ import annotations

@@ -139,8 +139,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from gqcar.corners import CORNERS, corner_index
+from gqcar.lti.statespace import StateSpace
 from gqcar.params import CarParameters, Suspension, paper_baseline
-from gqcar.statespace import StateSpace
 from gqcar.steptests import StepTest, StepTests
 
 __all__ = [

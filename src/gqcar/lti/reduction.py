@@ -56,7 +56,7 @@ from typing import Literal
 import numpy as np
 import scipy.linalg
 
-from gqcar.statespace import StateSpace
+from gqcar.lti.statespace import StateSpace
 
 Method = Literal["matchdc", "truncate"]
 Proper = Literal["keep", "drop", "zero_d"]

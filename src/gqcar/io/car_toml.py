@@ -54,7 +54,7 @@ from pathlib import Path
 
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
-from gqcar.io_csv import atomic_write_text
+from gqcar.io.steptest_csv import atomic_write_text
 from gqcar.params import N_PER_MM, Axles, CarParameters, Suspension, Unsprung
 
 __all__ = [
