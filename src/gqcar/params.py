@@ -1,4 +1,4 @@
-"""Typed car parameters in SI units (the car TOML of CONTRACT section 2).
+"""Typed car parameters in SI units (the car TOML of docs/formats.md).
 
 The boundary (TOML, CLI) speaks N/mm and N s/mm; everything in here is N/m,
 N s/m and kg.  The conversion happens in exactly one place,
@@ -8,8 +8,10 @@ N s/m and kg.  The conversion happens in exactly one place,
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 N_PER_MM = 1e3
 """1 N/mm in N/m (and 1 N s/mm in N s/m)."""
@@ -24,6 +26,8 @@ class Axles:
 
     def per_corner(self) -> np.ndarray:
         """The 4 values in corner order FL, FR, RL, RR."""
+        import numpy as np  # here, not at import: the CLI reads car files without numpy
+
         return np.array([self.front, self.front, self.rear, self.rear], dtype=float)
 
     def scaled(self, front: float = 1.0, rear: float = 1.0) -> Axles:
@@ -48,6 +52,20 @@ class Unsprung:
 
 
 @dataclass(frozen=True)
+class Geometry:
+    """Optional ``[geometry]`` of the car TOML: wheelbase and track in metres (both > 0).
+
+    Used by the ride analysis (:mod:`gqcar.ride`): the rear wheels see the road
+    ``wheelbase_m / v`` later than the front ones, the left and right tracks are
+    ``track_m`` apart; the body points B1..B4 are taken above the contact points,
+    at ``(+-wheelbase_m / 2, +-track_m / 2)``.
+    """
+
+    wheelbase_m: float
+    track_m: float
+
+
+@dataclass(frozen=True)
 class CarParameters:
     """Everything the chain H -> Hf -> Hn -> G needs besides the fitted H(s).
 
@@ -60,6 +78,7 @@ class CarParameters:
     suspension: Suspension
     unsprung: Unsprung
     extra: dict = field(default_factory=dict)
+    geometry: Geometry | None = None
 
     def replace(self, **changes) -> CarParameters:
         return replace(self, **changes)

@@ -1,4 +1,4 @@
-"""Car parameter files (CONTRACT section 2): TOML in N/mm, N s/mm and kg.
+"""Car parameter files (``docs/formats.md``): TOML in N/mm, N s/mm and kg.
 
 ::
 
@@ -18,7 +18,7 @@
     [reduction]   # optional
     order  = 6    # integer >= 1
     wheel  = "FL" # FL, FR, RL or RR
-    method = "balred"
+    method = "matchdc"  # or "truncate" (see gqcar.lti.reduction.balred)
 
 Rules (each violation is an :class:`~gqcar.errors.InputError` whose message
 starts with the file name and names the dotted key, e.g.
@@ -31,8 +31,24 @@ starts with the file name and names the dotted key, e.g.
   undamped suspension or tyre is physically meaningful (and the paper's
   tyre damping is small), whereas a zero spring or mass makes the model
   singular.
-* ``[reduction]`` is the only optional table (it goes to
-  :attr:`CarParameters.extra`); any other table or key is an error.
+* ``[reduction]`` is an optional table (it goes to
+  :attr:`CarParameters.extra`); ``method`` is one of :data:`REDUCTION_METHODS`.
+  Any unknown table or key is an error.
+* ``[geometry]`` is optional (``gqcar ride`` needs it): ``wheelbase_m`` and
+  ``track_m``, both required in it and > 0 (metres); it goes to
+  :attr:`CarParameters.geometry` and is written back by :func:`car_to_toml`.
+
+Plausibility (:func:`check_plausible`, run by :func:`read_car`; each an
+:class:`~gqcar.errors.ImplausibleInputError` with the numbers and the likely
+unit mistake):
+
+* front and rear of one key more than :data:`AXLE_RATIO_MAX` apart (a
+  unit slip between the axles gives exactly 1000);
+* the wheel-hop estimate of eq. (27), ``sqrt((K_t + K_s) / M_u) / 2 pi``,
+  outside :data:`WHEEL_HOP_RANGE_HZ` for either axle, with the test and
+  with the new suspension: a rate in N/m under a ``_N_per_mm`` key gives
+  ~10x too high a frequency (~30x for the tyre), a mass in g under
+  ``mass_kg`` ~30x too low.
 
 This module is the only place where N/mm and N s/mm become N/m and N s/m
 (:data:`gqcar.params.N_PER_MM`), in :func:`_to_si` and back in :func:`_from_si`.
@@ -53,12 +69,16 @@ from importlib.resources import files
 from pathlib import Path
 
 from gqcar.corners import CORNERS
-from gqcar.errors import InputError
-from gqcar.io.steptest_csv import atomic_write_text
-from gqcar.params import N_PER_MM, Axles, CarParameters, Suspension, Unsprung
+from gqcar.errors import ImplausibleInputError, InputError
+from gqcar.io.atomic import atomic_write_text
+from gqcar.params import N_PER_MM, Axles, CarParameters, Geometry, Suspension, Unsprung
 
 __all__ = [
+    "AXLE_RATIO_MAX",
     "PARAMETER_KEYS",
+    "REDUCTION_METHODS",
+    "WHEEL_HOP_RANGE_HZ",
+    "check_plausible",
     "apply_override",
     "car_to_toml",
     "default_car_path",
@@ -89,6 +109,14 @@ _COMMENTS = {
 }
 _AXLES = ("front", "rear")
 _REDUCTION_KEYS = ("order", "wheel", "method")
+REDUCTION_METHODS = ("matchdc", "truncate")
+"""``[reduction] method``: balred's 'MatchDC' (singular perturbation) or plain truncation."""
+
+AXLE_RATIO_MAX = 100.0
+"""Front and rear of one stiffness, damping or mass more than this factor apart: an error.
+Cars differ front to rear by a factor of ~3 at most; a unit slip gives 1000."""
+WHEEL_HOP_RANGE_HZ = (3.0, 40.0)
+"""Allowed eq. (27) wheel-hop estimate.  Road vehicles: 8-18 Hz; the paper's car 12.4 Hz."""
 
 PARAMETER_KEYS: tuple[str, ...] = tuple(
     f"{table}.{key}.{axle}" for table, keys in _SCHEMA.items() for key in keys for axle in _AXLES
@@ -150,6 +178,11 @@ def _check_number(where: str, value, rule: str) -> int | float | Decimal:
     if isinstance(value, bool) or not isinstance(value, int | float | Decimal):
         raise InputError(f"{where}: must be a number, got {_show(value)}")
     x = value
+    if isinstance(x, int) and abs(x) > 1e300:  # math.isfinite would overflow converting it
+        digits = int(x.bit_length() * 0.30103) + 1
+        raise InputError(
+            f"{where}: must be a finite number, got an integer of about {digits} digits"
+        )
     if not math.isfinite(x):
         raise InputError(f"{where}: must be a finite number, got {_show(value)}")
     if rule == ">0" and not x > 0:
@@ -215,21 +248,30 @@ def _read_reduction(name: str, value) -> dict:
             if v not in CORNERS:
                 raise InputError(f"{where}: must be one of {', '.join(CORNERS)}, got {_show(v)}")
         elif key == "method":
-            if not isinstance(v, str) or not v:
-                raise InputError(f"{where}: must be a non-empty string, got {_show(v)}")
+            if v not in REDUCTION_METHODS:
+                raise InputError(
+                    f"{where}: must be one of {', '.join(map(repr, REDUCTION_METHODS))}, "
+                    f"got {_show(v)}"
+                )
         else:
             raise _unknown(name, f"reduction.{key}", _REDUCTION_KEYS)
         out[key] = v
     return out
 
 
-def read_car(path: str | os.PathLike) -> CarParameters:
-    """Read a car TOML file (CONTRACT section 2) into SI :class:`CarParameters`.
+def read_car(path: str | os.PathLike, *, plausibility: bool = True) -> CarParameters:
+    """Read a car TOML file (``docs/formats.md``) into SI :class:`CarParameters`.
+
+    Args:
+        path: the TOML file.
+        plausibility: run :func:`check_plausible` (default); ``False`` accepts any
+            values that pass the format rules (e.g. a scale model).
 
     Raises:
         InputError: unreadable file, invalid TOML, or any rule in this
             module's docstring broken; the message starts with the file name
-            and names the dotted key.
+            and names the dotted key.  :class:`~gqcar.errors.ImplausibleInputError`
+            for the plausibility checks.
     """
     name = str(path)
     try:
@@ -243,23 +285,119 @@ def read_car(path: str | os.PathLike) -> CarParameters:
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        raise InputError(f"{name}: not UTF-8 text (byte {e.start})") from None
+        hint = " (UTF-16? save it as UTF-8)" if raw[:2] in (b"\xff\xfe", b"\xfe\xff") else ""
+        raise InputError(f"{name}: not UTF-8 text (byte {e.start}){hint}") from None
     try:
         doc = tomllib.loads(text, parse_float=Decimal)
     except tomllib.TOMLDecodeError as e:
-        raise InputError(f"{name}: invalid TOML: {e}") from None
+        raise InputError(f"{name}: invalid TOML: {' '.join(str(e).split())}") from None
+    except RecursionError:
+        raise InputError(f"{name}: invalid TOML: nested too deeply") from None
+    except ValueError as e:  # e.g. an integer with more digits than Python converts
+        raise InputError(f"{name}: invalid TOML: {' '.join(str(e).split())}") from None
 
     for key in doc:
-        if key not in _SCHEMA and key != "reduction":
-            raise _unknown(name, key, (*_SCHEMA, "reduction"))
+        if key not in _SCHEMA and key not in _OPTIONAL_TABLES:
+            raise _unknown(name, key, (*_SCHEMA, *_OPTIONAL_TABLES))
     sections = {table: _read_section(name, table, doc) for table in _SCHEMA}
     extra = {"reduction": _read_reduction(name, doc["reduction"])} if "reduction" in doc else {}
-    return CarParameters(
+    car = CarParameters(
         test=Suspension(**sections["test"]),
         suspension=Suspension(**sections["suspension"]),
         unsprung=Unsprung(**sections["unsprung"]),
         extra=extra,
+        geometry=_read_geometry(name, doc["geometry"]) if "geometry" in doc else None,
     )
+    if plausibility:
+        check_plausible(car, name)
+    return car
+
+
+# --------------------------------------------------------------------------- plausibility
+
+
+def _toml_value(si: float, factor: float) -> str:
+    return f"{si / factor:.6g}"
+
+
+def _axle_ratio_check(car: CarParameters, name: str) -> None:
+    for table, keys in _SCHEMA.items():
+        obj = getattr(car, table)
+        for key, (field_name, factor, _) in keys.items():
+            a: Axles = getattr(obj, field_name)
+            if a.front <= 0.0 or a.rear <= 0.0:
+                continue  # zero damping: no ratio to judge
+            r = max(a.front, a.rear) / min(a.front, a.rear)
+            if r > AXLE_RATIO_MAX:
+                hint = (
+                    "a mass in g on one axle?"
+                    if key == "mass_kg"
+                    else "one of them in N/m (or N s/m) instead of N/mm (N s/mm)?"
+                )
+                raise ImplausibleInputError(
+                    f"{name}: {table}.{key}: front = {_toml_value(a.front, factor)} and "
+                    f"rear = {_toml_value(a.rear, factor)} are {r:.4g}x apart (more than "
+                    f"{AXLE_RATIO_MAX:g}x): {hint}"
+                )
+
+
+def _hop_hz(mass_kg: float, tyre_N_per_m: float, spring_N_per_m: float) -> float:
+    """Eq. (27): sqrt((K_t + K_s) / M_u) / 2 pi, sprung mass held still."""
+    return math.sqrt((tyre_N_per_m + spring_N_per_m) / mass_kg) / (2.0 * math.pi)
+
+
+def _hop_check(car: CarParameters, name: str) -> None:
+    lo, hi = WHEEL_HOP_RANGE_HZ
+    u = car.unsprung
+    for table in ("test", "suspension"):
+        springs = getattr(car, table).stiffness_N_per_m
+        for axle in _AXLES:
+            m = getattr(u.mass_kg, axle)
+            kt = getattr(u.tyre_stiffness_N_per_m, axle)
+            ks = getattr(springs, axle)
+            f = _hop_hz(m, kt, ks)
+            if lo <= f <= hi:
+                continue
+            keys = {
+                "m": f"unsprung.mass_kg.{axle}",
+                "kt": f"unsprung.tyre_stiffness_N_per_mm.{axle}",
+                "ks": f"{table}.stiffness_N_per_mm.{axle}",
+            }
+            given = (
+                f"{keys['m']} = {m:.6g}, {keys['kt']} = {kt / N_PER_MM:.6g}, "
+                f"{keys['ks']} = {ks / N_PER_MM:.6g}"
+            )
+            if f > hi:
+                culprit = keys["kt"] if kt >= ks else keys["ks"]
+                value = max(kt, ks) / N_PER_MM
+                likely = (
+                    f"{culprit} in N/m under a _N_per_mm key? ({value:.6g} N/m is "
+                    f"{value / 1e3:.6g} N/mm), or {keys['m']} not in kg?"
+                )
+                where = culprit
+            else:
+                likely = (
+                    f"{keys['m']} in g instead of kg? ({m:.6g} g is {m / 1e3:.6g} kg), or "
+                    "stiffnesses not in N/mm?"
+                )
+                where = keys["m"]
+            raise ImplausibleInputError(
+                f"{name}: {where}: the wheel-hop estimate sqrt((Kt + Ks)/Mu)/2pi (eq. 27) "
+                f"is {f:.3g} Hz, outside {lo:g}-{hi:g} Hz ({given}): {likely}"
+            )
+
+
+def check_plausible(car: CarParameters, name: str = "car") -> None:
+    """Refuse parameters no car has, naming the key, the numbers and the likely unit mistake.
+
+    Front/rear ratio first (it names the axle), then the eq. (27) wheel-hop
+    range for each axle with the test and the new suspension (module docstring).
+
+    Raises:
+        ImplausibleInputError: the first failed check.
+    """
+    _axle_ratio_check(car, name)
+    _hop_check(car, name)
 
 
 # --------------------------------------------------------------------------- writing
@@ -279,13 +417,13 @@ def _toml_scalar(value) -> str:
 
 
 def car_to_toml(car: CarParameters) -> str:
-    """The TOML text of ``car`` in the units of CONTRACT section 2; reads back exactly.
+    """The TOML text of ``car`` in the units of ``docs/formats.md``; reads back exactly.
 
     Raises:
         ValueError: ``car.extra`` holds something other than a ``reduction``
             table with ``order``/``wheel``/``method`` (it could not be read back).
     """
-    lines = ["# Car parameters for gqcar (N/mm, N s/mm, kg); CONTRACT section 2.", ""]
+    lines = ["# Car parameters for gqcar (N/mm, N s/mm, kg); see docs/formats.md.", ""]
     for table, keys in _SCHEMA.items():
         lines.append(f"[{table}]  # {_COMMENTS[table]}")
         obj = getattr(car, table)
@@ -304,6 +442,11 @@ def car_to_toml(car: CarParameters) -> str:
             if key not in _REDUCTION_KEYS:
                 raise ValueError(f"car.extra['reduction'][{key!r}] is not a known key")
             lines.append(f"{key} = {_toml_scalar(value)}")
+        lines.append("")
+    if car.geometry is not None:
+        lines.append("[geometry]  # metres; needed by `gqcar ride`")
+        for key in _GEOMETRY_KEYS:
+            lines.append(f"{key} = {_decimal_text(_from_si(getattr(car.geometry, key), 1.0))}")
         lines.append("")
     return "\n".join(lines)
 
@@ -362,3 +505,23 @@ def apply_override(car: CarParameters, key: str, value: float) -> CarParameters:
 def default_car_path() -> Path:
     """Path of the bundled ``data/paper.toml`` (the paper's Tables 2 and 3)."""
     return Path(str(files("gqcar") / "data" / "paper.toml"))
+
+
+# --------------------------------------------------------------------------- geometry
+
+_GEOMETRY_KEYS = ("wheelbase_m", "track_m")
+_OPTIONAL_TABLES = ("reduction", "geometry")
+
+
+def _read_geometry(name: str, value) -> Geometry:
+    """Optional ``[geometry]``: ``wheelbase_m`` and ``track_m``, both required in it and > 0."""
+    section = _table(name, "geometry", value)
+    for key in section:
+        if key not in _GEOMETRY_KEYS:
+            raise _unknown(name, f"geometry.{key}", _GEOMETRY_KEYS)
+    out = {}
+    for key in _GEOMETRY_KEYS:
+        if key not in section:
+            raise InputError(f"{name}: geometry.{key}: missing key (metres)")
+        out[key] = _to_si(_check_number(f"{name}: geometry.{key}", section[key], ">0"), 1.0)
+    return Geometry(**out)
