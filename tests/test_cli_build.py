@@ -1,16 +1,23 @@
-"""``gqcar build`` (CONTRACT sections 3-4): exit codes, RESULT.json, nothing left on failure."""
+"""``gqcar build`` (docs/formats.md): exit codes, RESULT.json, nothing left on failure."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
+import os
+import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gqcar.build import build
 from gqcar.cli import main
+from gqcar.errors import ImplausibleInputError
 from gqcar.io.car_toml import default_car_path, read_car
+from gqcar.io.model_json import STATIC_RATIO_RANGE, check_static_compliance
+from gqcar.params import Axles, paper_baseline
 
 _spec = importlib.util.spec_from_file_location(
     "_synthetic_car_c", Path(__file__).with_name("test_receptance.py")
@@ -103,13 +110,18 @@ def test_bad_model_json_exit_2(tmp_path, capsys, content):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]
 
 
-def test_unconstrained_model_exit_2_names_remedy(model, tmp_path, capsys):
-    p = tmp_path / "m.json"
-    p.write_text(json.dumps(syn.unconstrained(model).to_dict()))
+def test_build_value_error_is_one_line_exit_2(model_json, tmp_path, capsys, monkeypatch):
+    """Whatever the chain refuses (a ValueError) is bad input naming the model: exit 2."""
+    import gqcar.build
+
+    def refuse(*args, **kwargs):
+        raise ValueError("the chain cannot be built\nsecond line")
+
+    monkeypatch.setattr(gqcar.build, "build", refuse)
     out = tmp_path / "RESULT.json"
-    assert main(["build", str(p), str(default_car_path()), "-o", str(out)]) == 2
-    err = _one_line_error(capsys, str(p))
-    assert "constraints" in err
+    assert main(["build", str(model_json), str(default_car_path()), "-o", str(out)]) == 2
+    err = _one_line_error(capsys, str(model_json))
+    assert err.endswith("the chain cannot be built second line")
     assert not out.exists()
 
 
@@ -169,4 +181,176 @@ def test_demo_regenerates_missing_data(tmp_path):
     tests = read_step_tests(step_test_files(tmp_path / "data" / "fox"))
     assert tests["FL"].dt_s == pytest.approx(0.02) and tests["FL"].time_s.size == 76
     d = find_data("fox")  # in the repository: the bundled data
-    assert d is None or len(step_test_files(d)) == 4
+    assert d is not None and d.parts[-2:] == ("data", "fox")
+    assert [p.name for p in step_test_files(d)] == [
+        f"step_{c}.csv" for c in ("FL", "FR", "RL", "RR")
+    ]
+
+
+# --------------------------------------------------------------------------- output paths
+
+
+def _build(model_json, *extra):
+    return main(["build", str(model_json), str(default_car_path()), *map(str, extra)])
+
+
+def test_plot_onto_an_existing_file_exit_2(model_json, tmp_path, capsys):
+    """Issue: --plot fit.png (an existing file) ended in a traceback and no RESULT.json."""
+    png = tmp_path / "fit.png"
+    png.write_bytes(b"not a folder")
+    out = tmp_path / "RESULT.json"
+    assert _build(model_json, "-o", out, "--plot", png) == 2
+    err = _one_line_error(capsys, str(png))
+    assert "is a file; --plot needs a folder" in err
+    assert not out.exists() and png.read_bytes() == b"not a folder"
+
+
+def test_plot_into_a_missing_folder_creates_it(model_json, tmp_path):
+    out = tmp_path / "RESULT.json"
+    d = tmp_path / "new" / "figs"
+    assert _build(model_json, "-o", out, "--plot", d) == 0
+    assert sorted(p.name for p in d.iterdir()) == [
+        "figure11_reduction.png",
+        "figure17_quarter_car.png",
+    ]
+    assert out.exists()
+
+
+@pytest.mark.parametrize(
+    ("target", "message"),
+    [
+        ("dir", "is a directory; -o needs a file name"),
+        ("missing/RESULT.json", "does not exist (create it first)"),
+        ("afile/RESULT.json", "is a file, not a folder"),
+    ],
+)
+def test_bad_output_paths_exit_2(model_json, tmp_path, capsys, target, message):
+    (tmp_path / "dir").mkdir()
+    (tmp_path / "afile").write_text("x")
+    before = sorted(p.name for p in tmp_path.iterdir())
+    assert _build(model_json, "-o", tmp_path / target) == 2
+    assert message in _one_line_error(capsys, str(tmp_path / target))
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_outputs_are_0644(model_json, tmp_path):
+    out = tmp_path / "RESULT.json"
+    d = tmp_path / "figs"
+    old = os.umask(0o022)
+    try:
+        assert _build(model_json, "-o", out, "--plot", d) == 0
+    finally:
+        os.umask(old)
+    for p in (out, *d.iterdir()):
+        assert p.stat().st_mode & 0o777 == 0o644, p
+
+
+# --------------------------------------------------------------------------- --order limits
+
+
+def test_order_limits_have_one_wording(model_json, tmp_path, capsys):
+    out = tmp_path / "RESULT.json"
+    assert _build(model_json, "-o", out, "--order", "0") == 2
+    low = _one_line_error(capsys, "--order")
+    m = re.fullmatch(
+        r"gqcar build: error: --order: must be an integer from 1 to (\d+) for this model and "
+        r"car, got 0",
+        low,
+    )
+    assert m, low
+    limit = int(m.group(1))
+    assert _build(model_json, "-o", out, "--order", "60") == 2
+    high = _one_line_error(capsys, "--order")
+    assert high == low.replace("got 0", "got 60")
+    assert _build(model_json, "-o", out, "--order", limit + 1) == 2
+    assert _one_line_error(capsys, "--order") == low.replace("got 0", f"got {limit + 1}")
+    assert not out.exists()
+    assert _build(model_json, "-o", out, "--order", limit) == 0  # the limit itself is allowed
+    assert json.loads(out.read_text())["reduced"]["order"] == limit
+
+
+def test_method_names_the_allowed_values(model_json, tmp_path, capsys):
+    toml = tmp_path / "car.toml"
+    toml.write_text(default_car_path().read_text() + '\n[reduction]\nmethod = "balred"\n')
+    out = tmp_path / "RESULT.json"
+    assert main(["build", str(model_json), str(toml), "-o", str(out)]) == 2
+    err = _one_line_error(capsys, "car.toml")
+    assert err.endswith("reduction.method: must be one of 'matchdc', 'truncate', got 'balred'")
+
+
+# --------------------------------------------------------------------------- plausibility
+
+
+def _static_ratios_from_the_body() -> np.ndarray:
+    """H_ii(0) k_i of the synthetic body, from its stiffness matrix: diag(E^T K^-1 E) k."""
+    body, _ = syn.paper_body_model(seed=1)
+    k = paper_baseline().test.stiffness_N_per_m.per_corner()
+    K, _ = syn.with_suspension(body, k, paper_baseline().test.damping_Ns_per_m.per_corner())
+    E = body["E"]
+    return np.diag(E.T @ np.linalg.solve(K, E)) * k
+
+
+def _scaled_model_json(model, factor: float, path: Path) -> Path:
+    """MODEL.json with every displacement-per-newton number times ``factor`` (units slip)."""
+
+    def scale(node, key=""):
+        if isinstance(node, dict):
+            return {k: scale(v, k if "m_per_N" in k else key) for k, v in node.items()}
+        if isinstance(node, list):
+            return [scale(v, key) for v in node]
+        if isinstance(node, float | int) and not isinstance(node, bool) and "m_per_N" in key:
+            return node * factor
+        return node
+
+    path.write_text(json.dumps(scale(model.to_dict())))
+    return path
+
+
+def test_static_compliance_matches_the_body(model):
+    ratio = check_static_compliance(model, paper_baseline())
+    np.testing.assert_allclose(ratio, _static_ratios_from_the_body(), rtol=1e-8)
+    assert np.all((ratio > 0.7) & (ratio < 0.9))  # a rigid rectangle on equal springs: 0.75
+
+
+def test_static_compliance_threshold_both_sides(model):
+    ratio = _static_ratios_from_the_body()
+    lo, hi = STATIC_RATIO_RANGE
+    base = paper_baseline()
+    for limit, r in ((lo, ratio.min()), (hi, ratio.max())):
+        for inside, f in (
+            ((True, 1.001), (False, 0.999)) if limit == lo else ((True, 0.999), (False, 1.001))
+        ):
+            scale = limit / r * f  # scale the test springs: the ratio scales with k
+            test = dataclasses.replace(
+                base.test,
+                stiffness_N_per_m=Axles(
+                    *(
+                        scale * base.test.stiffness_N_per_m.front,
+                        scale * base.test.stiffness_N_per_m.rear,
+                    )
+                ),
+            )
+            car = base.replace(test=test)
+            if inside:
+                check_static_compliance(model, car, "m.json")
+            else:
+                with pytest.raises(ImplausibleInputError, match=r"^m\.json: static deflection at"):
+                    check_static_compliance(model, car, "m.json")
+
+
+def test_displacements_in_metres_under_mm_headers(model, tmp_path, capsys):
+    """Issue: metres under _mm headers fit fine and build reported a DC gain of 0.0006."""
+    bad = _scaled_model_json(model, 1e-3, tmp_path / "MODEL.json")
+    out = tmp_path / "RESULT.json"
+    assert _build(bad, "-o", out) == 2
+    err = _one_line_error(capsys, str(bad))
+    r = _static_ratios_from_the_body()[0] * 1e-3
+    assert f"{r:.3g} times 1/k of the test spring" in err
+    assert "displacements in metres under the _mm headers?" in err
+    assert not out.exists()
+    bad = _scaled_model_json(model, 1e3, tmp_path / "MODEL.json")
+    assert _build(bad, "-o", out) == 2
+    assert "micrometres" in _one_line_error(capsys, str(bad))
+    bad = _scaled_model_json(model, -1.0, tmp_path / "MODEL.json")
+    assert _build(bad, "-o", out) == 2
+    assert "the body moves against the force" in _one_line_error(capsys, str(bad))

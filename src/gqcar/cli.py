@@ -1,36 +1,100 @@
-"""The ``gqcar`` command line (CONTRACT section 3).
+"""The ``gqcar`` command line (formats and exit codes: ``docs/formats.md``).
 
 Exit status: 0 success, 2 bad input or usage (one line on stderr naming the
 file and the problem, no traceback, no output file left behind), 1 internal
-failure.  Each subcommand lives in :mod:`gqcar.commands` and provides
+failure (the traceback is printed for a bug report), 130 interrupted.  Each
+subcommand lives in :mod:`gqcar.commands` and provides
 ``add_parser(subparsers)`` and ``run(args) -> int``.
+
+Start-up cost: ``gqcar --help``, every ``--help`` and the checks of the
+input files run without importing JAX or the fitting code; the command
+modules import them inside ``run`` once the input has been read and checked.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import re
 import sys
 import warnings
 
 from gqcar.errors import InputError
 
-COMMANDS = ("fit", "simulate", "build", "demo", "study", "tables")
+COMMANDS = ("fit", "simulate", "build", "demo", "study", "tables", "ride")
+
+_SPHINX_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`~?([^`<]*?)(?:\s*<[^>]*>)?`")
+_LITERAL = re.compile(r"``([^`]*)``")
+
+
+def plain(text: str | None) -> str | None:
+    """Help text without reStructuredText markup: roles and double backticks dropped."""
+    if not text:
+        return text
+    return _LITERAL.sub(r"\1", _SPHINX_ROLE.sub(r"\1", text))
+
+
+def version() -> str:
+    """The installed distribution's version, else the package's ``__version__``, else unknown."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("gqcar")
+    except metadata.PackageNotFoundError:
+        import gqcar
+
+        return str(getattr(gqcar, "__version__", "unknown"))
+
+
+class _VersionAction(argparse.Action):
+    """``--version``: the version is looked up only when asked for (package metadata)."""
+
+    def __init__(
+        self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None
+    ):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"gqcar {version()}")
+        parser.exit(0)
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # usage errors: one line, exit 2
-        self.print_usage(sys.stderr)
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
+    """Usage errors in one line: ``gqcar build: error: ... (see gqcar build --help)``."""
+
+    def error(self, message: str) -> None:
+        one_line = " ".join(str(message).split())
+        print(f"{self.prog}: error: {one_line} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(2)
 
 
+def _clean_help(parser: argparse.ArgumentParser) -> None:
+    parser.description = plain(parser.description)
+    parser.epilog = plain(parser.epilog)
+    for action in parser._actions:
+        if action.help not in (None, argparse.SUPPRESS):
+            action.help = plain(action.help)
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                _clean_help(sub)
+            for choice in action._choices_actions:
+                choice.help = plain(choice.help)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every subcommand (imports no numerical code)."""
     parser = _Parser(
         prog="gqcar",
-        description="Generalized quarter-car models from step-force tests.",
+        description=(
+            "Generalized quarter-car models from step-force tests: fit the shared-pole "
+            "model, build the chain H -> Hn -> G and its reduced model, run studies. "
+            "File formats and exit codes: docs/formats.md."
+        ),
     )
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    parser.add_argument("--version", action=_VersionAction, help="print the version and exit")
+    sub = parser.add_subparsers(
+        dest="command", required=True, parser_class=_Parser, metavar="COMMAND"
+    )
     for name in COMMANDS:
         try:
             module = importlib.import_module(f"gqcar.commands.{name}")
@@ -39,29 +103,54 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # command not available in this build
             raise
         module.add_parser(sub)
+    _clean_help(parser)
     return parser
 
 
+def _one_line(text: object) -> str:
+    return " ".join(str(text).split())
+
+
+def _show_warning(command: str):
+    def show(message, category, filename, lineno, file=None, line=None):
+        kind = "warning" if issubclass(category, UserWarning) else category.__name__
+        print(f"gqcar {command}: {kind}: {_one_line(message)}", file=sys.stderr)
+
+    return show
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run one command; returns the exit status (also for usage errors and ``--help``)."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as stop:  # --help, --version (0) or a usage error (2, already printed)
+        code = stop.code
+        return code if isinstance(code, int) else (0 if code is None else 2)
+    command = args.command
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")
+            for category in (DeprecationWarning, PendingDeprecationWarning):
+                warnings.simplefilter("ignore", category)  # library internals, not the user's
+            warnings.showwarning = _show_warning(command)
             return int(args.run(args) or 0)
     except InputError as err:
-        print(f"gqcar {args.command}: error: {err}", file=sys.stderr)
+        print(f"gqcar {command}: error: {_one_line(err)}", file=sys.stderr)
         return 2
-    except (FileNotFoundError, IsADirectoryError, PermissionError) as err:
-        print(f"gqcar {args.command}: error: {err.filename}: {err.strerror}", file=sys.stderr)
+    except OSError as err:  # a path the user gave cannot be read or written
+        where = err.filename if err.filename is not None else "file"
+        what = err.strerror or _one_line(err)
+        print(f"gqcar {command}: error: {where}: {what}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        print(f"gqcar {command}: interrupted", file=sys.stderr)
         return 130
     except Exception as err:  # internal failure: keep the traceback for a bug report
         import traceback
 
         traceback.print_exc()
-        print(f"gqcar {args.command}: internal error: {err}", file=sys.stderr)
+        print(f"gqcar {command}: internal error: {_one_line(err)}", file=sys.stderr)
         return 1
 
 

@@ -1,6 +1,6 @@
 """Parametric studies of the generalized quarter car (paper section 10.1, Figures 12-15).
 
-A study varies parameters of the car TOML (CONTRACT section 2) and reports, for
+A study varies parameters of the car TOML (``docs/formats.md``) and reports, for
 the body response ``G_ii`` at one wheel (eq. 25), per variant:
 
 * the resonance frequencies and peak magnitudes of ``|G_ii(j 2 pi f)|``
@@ -15,7 +15,8 @@ Variants
 (:data:`gqcar.io.car_toml.PARAMETER_KEYS`), ``values`` numbers in the TOML's units
 (N/mm, N s/mm, kg) or strings:
 
-* ``"29.5"`` -- an absolute value;
+* ``"29.5"`` or ``"29.5 N/mm"`` -- an absolute value (unsigned: ``"+25"`` is refused
+  as ambiguous, see :func:`parse_value`);
 * ``"+25%"`` / ``"-10%"`` -- a *change* relative to the baseline (x 1.25, x 0.9);
 * ``"75%"`` (no sign) -- a *fraction* of the baseline (x 0.75, as in Table 4).
 
@@ -53,7 +54,8 @@ What is reported (the reduction)
   nearest the eq. (27) estimate, :func:`gqcar.build.wheel_hop_mode_near`) -- the
   number ``gqcar build`` reports.  balred is numpy (two Lyapunov solves per
   variant, ~3 ms), so it runs only when ``reduce=True`` or, with ``reduce="auto"``, for at most
-  :data:`REDUCE_AUTO_MAX` variants; otherwise the column is NaN.
+  :data:`REDUCE_AUTO_MAX` variants; otherwise the column is NaN and
+  ``StudyResult.reduced_note`` (printed with the table, written to ``study.json``) says why.
 * Responses, peaks, step features and DC gain are those of the **full-order**
   ``G_ii`` (exact for the identified model); the reduced model with 'MatchDC'
   has the same DC gain.
@@ -76,7 +78,7 @@ from expfit._numerics import numerics
 from gqcar.chain import BodyMatrices, body_state_space, chain_matrices
 from gqcar.corners import CORNERS, corner_index
 from gqcar.errors import InputError
-from gqcar.io.car_toml import apply_override, get_value
+from gqcar.io.car_toml import apply_override, check_plausible, get_value
 from gqcar.lti.reduction import balred
 from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
@@ -129,32 +131,76 @@ class Vary:
         return resolve_vary(car, self.key, self.values)
 
 
+_UNITS = {"N_per_mm": "N/mm", "Ns_per_mm": "N s/mm", "kg": "kg"}
+_UNIT_SPELLINGS = {"N/mm": ("N/mm",), "N s/mm": ("N s/mm", "Ns/mm", "N*s/mm"), "kg": ("kg",)}
+
+
+def unit_of(key: str) -> str:
+    """The TOML unit of a dotted key (``N/mm``, ``N s/mm``, ``kg``); ``""`` if none is known."""
+    parts = key.split(".")
+    name = parts[-2] if len(parts) >= 2 else key
+    return next((u for suffix, u in _UNITS.items() if name.endswith(suffix)), "")
+
+
+def _strip_unit(text: str, key: str) -> str:
+    """``"25 N/mm"`` -> ``"25"`` when the unit is the key's; InputError for another unit."""
+    m = re.fullmatch(rf"({_NUMBER})\s*([A-Za-z][A-Za-z/* ]*)", text)
+    if not m:
+        return text
+    unit = unit_of(key)
+    given = " ".join(m.group(2).split())
+    if unit and given in _UNIT_SPELLINGS[unit]:
+        return m.group(1)
+    raise InputError(
+        f"{key}: value {text!r} is in {given!r}, but this key is in {unit or 'its TOML unit'}: "
+        f"give the number in {unit or 'that unit'} (e.g. {m.group(1)}), or a change such as +25%"
+    )
+
+
 def parse_value(spec: str | float, baseline: float, key: str = "value") -> float:
-    """One value spec in the TOML's units: ``29.5``, ``"+25%"`` (change), ``"75%"`` (fraction).
+    """One value spec in the TOML's units.
+
+    Grammar (``docs/formats.md``, studies):
+
+    * ``29.5`` or ``29.5 N/mm`` -- an absolute value in the key's unit (unsigned);
+    * ``+25%`` / ``-10%`` -- a change relative to the baseline (x 1.25, x 0.9);
+    * ``75%`` (no sign) -- a fraction of the baseline (x 0.75, as in Table 4).
+
+    A signed number without ``%`` (``+25``, ``-3``) is refused: it reads as a
+    change but is an absolute value, the ambiguity that turns "+25 %" into 25 N/mm.
+    Python numbers (``int``/``float``) are absolute values.
 
     Raises:
-        InputError: not a number / percentage (the message names ``key``).
+        InputError: not one of the forms above (the message names ``key``).
     """
     if isinstance(spec, bool):
         raise InputError(f"{key}: not a number: {spec!r}")
     if isinstance(spec, int | float):
         v = float(spec)
     else:
-        text = str(spec).strip()
+        text = " ".join(str(spec).split())
         m = re.fullmatch(rf"({_NUMBER})\s*%", text)
         if m:
             p = float(m.group(1))
             signed = text[0] in "+-"
             v = baseline * (1.0 + p / 100.0) if signed else baseline * p / 100.0
         else:
+            text = _strip_unit(text, key)
+            if re.fullmatch(_NUMBER, text) and text[0] in "+-":
+                unit = unit_of(key)
+                raise InputError(
+                    f"{key}: {text!r} is ambiguous: write {text}% for a change relative to the "
+                    f"baseline ({baseline:.6g}{' ' + unit if unit else ''}), or an unsigned "
+                    f"absolute value such as {abs(float(text)):g}{' ' + unit if unit else ''}"
+                )
             try:
                 v = float(text) if re.fullmatch(_NUMBER, text) else math.nan
             except ValueError:
                 v = math.nan
             if not math.isfinite(v):
                 raise InputError(
-                    f"{key}: bad value {text!r} (expected a number such as 29.5, "
-                    "a change such as +25% or a fraction of the baseline such as 75%)"
+                    f"{key}: bad value {str(spec)[:60]!r} (expected an absolute value such as "
+                    "29.5, a change such as +25% or a fraction of the baseline such as 75%)"
                 )
     if not math.isfinite(v):
         raise InputError(f"{key}: not a finite number: {spec!r}")
@@ -194,6 +240,8 @@ def resolve_vary(car: CarParameters, key: str, values: Sequence[str | float]) ->
     out = tuple(parse_value(v, base, key) for v in values)
     for v in out:
         apply_override(car, key, v)  # InputError "<key>: must be > 0, got ..."
+    if not out:
+        raise InputError(f"{key}: no values to vary")
     return out
 
 
@@ -245,8 +293,10 @@ def variant_cars(
             rel = (v / base[key] - 1.0) * 100.0 if base[key] else math.nan
             parts.append(f"{key}={_fmt(v)} ({rel:+.4g}%)")
             row[key] = v
+        label = ", ".join(parts)
+        check_plausible(c, f"variant {label}")  # a unit slip in a --vary value
         cars.append(c)
-        labels.append(", ".join(parts))
+        labels.append(label)
         rows.append(row)
     values = {k: np.array([r[k] for r in rows]) for k, _ in resolved}
     return cars, labels, values
@@ -290,7 +340,8 @@ def _param_arrays(cars: Sequence[CarParameters]) -> np.ndarray:
 
 def _one_variant(body, p, i, s, t):
     """Everything about G_ii of one variant (traced; see module docstring)."""
-    A, B, C, _ = chain_matrices(body, *(p[k] for k in range(7)))
+    A, B, C, Dg = chain_matrices(body, *(p[k] for k in range(7)))
+    d = Dg[i, i]  # nonzero only with a static compliance on a corner with unchanged damping
     nb = A.shape[0] - 8
     b = jax.lax.dynamic_index_in_dim(B, i, axis=1, keepdims=False)
     c = jax.lax.dynamic_index_in_dim(C, i, axis=0, keepdims=False)
@@ -298,10 +349,11 @@ def _one_variant(body, p, i, s, t):
     cv = c.astype(complex) @ V
     wb = jnp.linalg.solve(V, b.astype(complex))
     r = cv * wb
-    H = jnp.sum(r[None, :] / (s[:, None] - lam[None, :]), axis=1)
+    H = jnp.sum(r[None, :] / (s[:, None] - lam[None, :]), axis=1) + d
     y = jnp.real(jnp.sum((r / lam)[None, :] * (jnp.exp(t[:, None] * lam[None, :]) - 1.0), axis=1))
-    dc = -(c @ jnp.linalg.solve(A, b))
-    # unsprung participation of each mode at wheel i (x_u states are nb..nb+3)
+    y = y + d
+    dc = d - c @ jnp.linalg.solve(A, b)
+    # unsprung participation of each mode at wheel i (x_u states are n-8..n-5)
     xu = jnp.abs(V[nb : nb + 4, :])
     xui = jax.lax.dynamic_index_in_dim(xu, i, axis=0, keepdims=False)
     xi = jnp.abs(cv)
@@ -380,7 +432,8 @@ class StudyResult:
             sorted by frequency, NaN-padded.
         overshoot_pct: (N,) ``(max y - y_ss) / |y_ss|`` in %; ``settling_time_s``: (N,) 2 %.
         wheel_hop_hz: (N,) from the full-order poles (module docstring).
-        wheel_hop_reduced_hz: (N,) from the reduced model's poles, NaN when not reduced.
+        wheel_hop_reduced_hz: (N,) from the reduced model's poles, NaN when not reduced
+            (``reduced_note`` says why) or when the reduced model keeps no wheel-hop pair.
         poles: (N, n) full-order poles of G (rad/s).
         timings_s: wall-clock seconds per phase (``"kernel"``, ``"features"``, ``"reduce"``).
     """
@@ -403,6 +456,8 @@ class StudyResult:
     wheel_hop_reduced_hz: np.ndarray
     poles: np.ndarray
     timings_s: dict[str, float] = field(default_factory=dict)
+    reduced_note: str = ""
+    """Why ``wheel_hop_reduced_hz`` is empty (``""`` when it was computed)."""
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -487,7 +542,27 @@ class StudyResult:
             lines.append(s)
         if n < len(self):
             lines.append(f"... {len(self) - n} more variants (see the CSV)")
+        if self.reduced_note:
+            lines.append(f"hop_r: {self.reduced_note}")
         return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary: the :meth:`rows` (NaN as null), wheel, order, ``reduced_note``."""
+        rows = [
+            {
+                k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                for k, v in r.items()
+            }
+            for r in self.rows()
+        ]
+        return {
+            "wheel": self.wheel,
+            "reduced_order": self.order,
+            "n_variants": len(self),
+            "reduced_note": self.reduced_note or None,
+            "columns": self.columns(),
+            "variants": rows,
+        }
 
 
 # ----------------------------------------------------------------------------- driver
@@ -515,11 +590,13 @@ def run_study(
             strings; several keys give the cartesian product of their values.
         order: reduced-model order for ``wheel_hop_reduced_hz``.
         wheel: the corner of ``G_ii`` (FL, FR, RL, RR).
-        progress: ``progress(done, total)`` after each chunk of variants (and each
-            reduction), e.g. to print to stderr.
+        progress: ``progress(done, total)`` with ``total`` the number of variants and
+            ``done`` those finished: ``(0, N)`` first, then after each kernel chunk, or
+            after each variant's reduction when there is one; e.g. to print to stderr.
         freq_hz, t_s: grids (defaults :func:`default_frequency_grid`,
             :func:`default_time_grid`; ``t_s`` must start at 0).
-        reduce: ``True``, ``False`` or ``"auto"`` (<= :data:`REDUCE_AUTO_MAX` variants).
+        reduce: ``True``, ``False`` or ``"auto"`` (<= :data:`REDUCE_AUTO_MAX` variants);
+            when it is not computed, ``StudyResult.reduced_note`` says why.
 
     Raises:
         InputError: unknown key, bad value, bad wheel.
@@ -532,14 +609,28 @@ def run_study(
     freq_hz = default_frequency_grid() if freq_hz is None else np.asarray(freq_hz, float)
     t_s = default_time_grid() if t_s is None else np.asarray(t_s, float)
     N = len(cars)
+    if reduce not in (True, False, "auto"):
+        raise ValueError(f"reduce must be True, False or 'auto', got {reduce!r}")
     do_reduce = (N <= REDUCE_AUTO_MAX) if reduce == "auto" else bool(reduce)
-    total = N * (2 if do_reduce else 1)
+    if do_reduce:
+        note = ""
+    elif reduce == "auto":
+        note = (
+            f"not computed: {N} variants > {REDUCE_AUTO_MAX} (one balanced reduction each); "
+            "ask for it with reduce=True (gqcar study --reduce)"
+        )
+    else:
+        note = "not computed (reduce=False)"
     timings: dict[str, float] = {}
+    # progress counts variants that are finished: after the kernel when there is no
+    # reduction, after each variant's reduction otherwise
+    if progress is not None:
+        progress(0, N)
 
     t0 = time.perf_counter()
     with numerics():
         body = model if isinstance(model, BodyMatrices) else body_state_space(model)
-        body_j = tuple(jnp.asarray(m) for m in body)
+        body_j = tuple(None if m is None else jnp.asarray(m) for m in body)
         P = _param_arrays(cars)
         s = jnp.asarray(2j * np.pi * freq_hz)
         tj = jnp.asarray(t_s)
@@ -552,8 +643,8 @@ def run_study(
                 block = np.concatenate([block, np.repeat(block[-1:], chunk - n_real, axis=0)])
             res = _kernel(body_j, jnp.asarray(block), i, s, tj)
             outs.append([np.asarray(x)[:n_real] for x in res])
-            if progress is not None:
-                progress(start + n_real, total)
+            if progress is not None and not do_reduce:
+                progress(start + n_real, N)
     H, y, dc, lam, score, A, b, c = (np.concatenate(parts) for parts in zip(*outs, strict=True))
     timings["kernel"] = time.perf_counter() - t0
 
@@ -579,8 +670,14 @@ def run_study(
             except ValueError:
                 pass  # no wheel-hop pair in the reduced model: NaN
             if progress is not None:
-                progress(N + v + 1, total)
+                progress(v + 1, N)
     timings["reduce"] = time.perf_counter() - t2
+    missing = int(np.sum(np.isnan(hop_r))) if do_reduce else 0
+    if missing:
+        note = (
+            f"{missing} of {N} variants: the order-{order} reduced model has no wheel-hop pair "
+            "or could not be reduced to that order (raise the order)"
+        )
     timings["total"] = time.perf_counter() - t0
 
     return StudyResult(
@@ -602,4 +699,5 @@ def run_study(
         wheel_hop_reduced_hz=hop_r,
         poles=lam,
         timings_s=timings,
+        reduced_note=note,
     )

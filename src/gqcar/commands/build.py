@@ -3,11 +3,18 @@
     gqcar build MODEL.json CAR.toml [--order 6] [--wheel FL] [--method matchdc|truncate]
                 [--proper keep|drop] -o RESULT.json [--plot DIR]
 
-Order, wheel and method default to the car TOML's optional ``[reduction]``
-table, else 6, FL, matchdc; flags override.  ``--proper keep`` (default) keeps
-the feedthrough of the DC-matched reduced model; ``drop`` removes the s^n
-numerator term as the paper did by hand (Appendix C).  ``--plot DIR`` writes
-Figure 11 (G_red vs full G_ii) and Figure 17 (vs the classic quarter car).
+Order, wheel and method default to the car TOML's optional [reduction]
+table, else 6, FL, matchdc; flags override.  --proper keep (default) keeps
+the feedthrough of the DC-matched reduced model; drop removes the s^n
+numerator term as the paper did by hand (Appendix C).  --plot DIR writes
+Figure 11 (G_red vs full G_ii) and Figure 17 (vs the classic quarter car)
+into DIR, which is created if missing (a file of that name is an error).
+
+Before anything is computed: the inputs are read and checked (the car TOML
+with its plausibility checks, the flags, MODEL.json, the output paths),
+then the model is checked against the car (static deflection per newton
+against the test springs, gqcar.io.model_json).  RESULT.json is written
+last, atomically; on any failure no output file is left behind.
 """
 
 from __future__ import annotations
@@ -18,56 +25,70 @@ from pathlib import Path
 
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
+from gqcar.io.car_toml import REDUCTION_METHODS
+from gqcar.io.model_json import read_model
 
-METHODS = ("matchdc", "truncate")
+__all__ = ["METHODS", "check_output_dir", "check_output_file", "read_model", "run", "settings"]
+
+METHODS = REDUCTION_METHODS
+PROPER = ("keep", "drop")
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "build",
         help="chain H -> Hn -> G and balanced reduction of G_ii",
-        description=__doc__.split("\n\n")[0],
+        description=__doc__.split("\n\n")[0] + "\n\n" + __doc__.split("\n\n")[2],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("model", help="MODEL.json from `gqcar fit`")
-    p.add_argument("car", help="car parameters TOML (CONTRACT section 2)")
+    p.add_argument("model", help="MODEL.json from gqcar fit")
+    p.add_argument("car", help="car parameters TOML (docs/formats.md)")
     p.add_argument("--order", type=int, default=None, help="reduced order (default 6)")
     p.add_argument("--wheel", default=None, help="FL, FR, RL or RR (default FL)")
     p.add_argument("--method", default=None, help="matchdc (default) or truncate")
     p.add_argument("--proper", default="keep", help="keep (default) or drop the s^n term")
-    p.add_argument("-o", "--output", required=True, help="RESULT.json")
-    p.add_argument("--plot", default=None, metavar="DIR", help="write Figures 11 and 17 here")
+    p.add_argument("-o", "--output", required=True, help="RESULT.json to write")
+    p.add_argument(
+        "--plot", default=None, metavar="DIR", help="write Figures 11 and 17 into DIR (created)"
+    )
     p.set_defaults(run=run)
 
 
-def read_model(path: str):
-    """MODEL.json -> ModalModel; InputError naming the file on any problem."""
-    from gqcar.modal import ModalModel
+def check_output_file(path: str, what: str = "-o") -> Path:
+    """An output file path whose folder exists; :class:`InputError` otherwise (nothing written)."""
+    out = Path(path)
+    if out.is_dir():
+        raise InputError(f"{out}: is a directory; {what} needs a file name")
+    parent = out.parent
+    if not parent.exists():
+        raise InputError(f"{out}: folder {parent} does not exist (create it first)")
+    if not parent.is_dir():
+        raise InputError(f"{out}: {parent} is a file, not a folder")
+    return out
 
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a directory, not a MODEL.json") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not UTF-8 text") from None
-    except OSError as e:
-        raise InputError(f"{path}: cannot read: {e.strerror}") from None
-    try:
-        doc = json.loads(text)
-    except json.JSONDecodeError as e:
-        raise InputError(f"{path}: invalid JSON: {e.msg} (line {e.lineno})") from None
-    if not isinstance(doc, dict):
-        raise InputError(f"{path}: expected a JSON object (MODEL.json from `gqcar fit`)")
-    try:
-        return ModalModel.from_dict(doc, source=str(path))
-    except ValueError as e:
-        raise InputError(str(e).splitlines()[0]) from None
+
+def check_output_dir(path: str, what: str = "--plot") -> Path:
+    """An output folder: existing, or creatable (its nearest existing ancestor is a folder)."""
+    d = Path(path)
+    if d.exists() and not d.is_dir():
+        raise InputError(f"{d}: exists and is a file; {what} needs a folder")
+    for parent in d.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise InputError(f"{d}: {parent} is a file, not a folder")
+            break
+    return d
+
+
+def _order_limit_message(order, limit: int) -> str:
+    return f"--order: must be an integer from 1 to {limit} for this model and car, got {order}"
 
 
 def settings(args, car) -> tuple[int, str, str]:
-    """Order, wheel, method: flag, else the TOML's [reduction], else 6 / FL / matchdc."""
+    """Order, wheel, method: flag, else the TOML's [reduction], else 6 / FL / matchdc.
+
+    The order's upper limit needs the model; :func:`run` checks it (same wording as here).
+    """
     red = car.extra.get("reduction", {}) if car.extra else {}
     order = args.order if args.order is not None else red.get("order", 6)
     wheel = args.wheel if args.wheel is not None else red.get("wheel", "FL")
@@ -77,48 +98,75 @@ def settings(args, car) -> tuple[int, str, str]:
         raise InputError(f"--wheel: must be one of {', '.join(CORNERS)}, got {wheel!r}")
     if method not in METHODS:
         raise InputError(f"--method: must be one of {', '.join(METHODS)}, got {method!r}")
-    if order < 1:
-        raise InputError(f"--order: must be >= 1, got {order}")
-    if args.proper not in ("keep", "drop"):
-        raise InputError(f"--proper: must be keep or drop, got {args.proper!r}")
+    if getattr(args, "proper", "keep") not in PROPER:
+        raise InputError(f"--proper: must be one of {', '.join(PROPER)}, got {args.proper!r}")
     return int(order), wheel, method
 
 
-def run(args) -> int:
-    from gqcar.build import build
-    from gqcar.io.car_toml import read_car
-    from gqcar.io.steptest_csv import atomic_write_text
+def order_limit(model, car, wheel: str) -> int:
+    """Largest reduced order of G_ii: its numerically minimal order (Hankel values > 1e-14 s1)."""
+    import numpy as np
 
-    model = read_model(args.model)
-    car = read_car(args.car)
+    from gqcar.chain import ground_to_body
+    from gqcar.corners import corner_index
+    from gqcar.lti.reduction import hankel_singular_values
+
+    i = corner_index(wheel)
+    hsv = hankel_singular_values(ground_to_body(model, car).subsystem(i, i))
+    return int(np.sum(hsv > 1e-14 * hsv[0])) if hsv.size else 0
+
+
+def check_order(model, car, order: int, wheel: str, source: str) -> None:
+    """``1 <= order <= order_limit``, one message for both ends."""
+    try:
+        limit = order_limit(model, car, wheel)
+    except ValueError as e:  # the chain itself cannot be built for this model
+        raise InputError(f"{source}: {' '.join(str(e).split())}") from None
+    if not 1 <= order <= limit:
+        raise InputError(_order_limit_message(order, limit))
+
+
+def run(args) -> int:
+    from gqcar.io.car_toml import read_car
+    from gqcar.io.model_json import check_static_compliance
+
+    car = read_car(args.car)  # first: it never needs the numerical code
     order, wheel, method = settings(args, car)
-    out = Path(args.output)
-    if out.is_dir():
-        raise InputError(f"{out}: is a directory; -o needs a file name")
-    if not out.parent.exists():
-        raise InputError(f"{out}: directory {out.parent} does not exist")
+    model = read_model(args.model)
+    out = check_output_file(args.output)
+    plot_dir = None if args.plot is None else check_output_dir(args.plot)
+    check_static_compliance(model, car, str(args.model))
+    if order < 1:
+        check_order(model, car, order, wheel, str(args.model))
+
+    from gqcar.build import build
+    from gqcar.io.atomic import atomic_write_text
+
     try:
         result = build(model, car, order=order, wheel=wheel, method=method, proper=args.proper)
-    except ValueError as e:  # unconstrained fit, order above the minimal order, ...
-        msg = str(e).splitlines()[0]
-        if "strictly proper" in msg:
-            msg = (
-                "fitted without the x(0) = x'(0) = 0 constraints, so the state-space chain "
-                "would be improper; refit with `gqcar fit` without --no-constraints (the "
-                "frequency-domain chain, gqcar.chain.chain_frequency_response, works for it)"
-            )
-        raise InputError(f"{args.model}: {msg}") from None
+    except InputError:
+        raise
+    except ValueError as e:  # the data cannot carry this chain / reduction
+        check_order(model, car, order, wheel, str(args.model))  # the order's limit, if that
+        raise InputError(f"{args.model}: {' '.join(str(e).split())}") from None
     doc = result.to_result_json()
     doc["inputs"] = {"model": str(args.model), "car": str(args.car)}
+    text = json.dumps(doc, indent=2) + "\n"
     print(result.summary())
-    if args.plot:
-        from gqcar.plots.response import plot_quarter_car, plot_reduction
+    written: list[Path] = []
+    try:
+        if plot_dir is not None:
+            from gqcar.plots.response import plot_quarter_car, plot_reduction
 
-        d = Path(args.plot)
-        d.mkdir(parents=True, exist_ok=True)
-        p11 = plot_reduction(result, d / "figure11_reduction.png")
-        p17 = plot_quarter_car(result, d / "figure17_quarter_car.png")
-        print(f"figures: {p11}, {p17}")
-    atomic_write_text(out, json.dumps(doc, indent=2) + "\n")
+            plot_dir.mkdir(parents=True, exist_ok=True)
+            written.append(plot_reduction(result, plot_dir / "figure11_reduction.png"))
+            written.append(plot_quarter_car(result, plot_dir / "figure17_quarter_car.png"))
+        atomic_write_text(out, text)
+    except BaseException:
+        for p in written:  # no partial output: the figures go with the RESULT.json
+            p.unlink(missing_ok=True)
+        raise
+    if written:
+        print(f"figures: {', '.join(map(str, written))}")
     print(f"wrote {out}")
     return 0

@@ -35,7 +35,7 @@ def add_parser(subparsers) -> None:
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("-o", "--output", default="demo-output", help="output directory (demo-output)")
+    p.add_argument("-o", "--output", default="demo-out", help="output folder (default: demo-out)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.set_defaults(run=run)
 
@@ -129,13 +129,15 @@ def run(args) -> int:
     import numpy as np
 
     from gqcar.build import build, frequency_domain_g_ii
+    from gqcar.commands.build import check_output_dir
+    from gqcar.io.atomic import atomic_write_text
     from gqcar.io.car_toml import default_car_path, read_car
-    from gqcar.io.steptest_csv import atomic_write_text, read_step_tests
+    from gqcar.io.steptest_csv import read_step_tests
     from gqcar.reference import fox_like
     from gqcar.validation import compare_build, frequency_grid
 
     t_start = time.perf_counter()
-    out = Path(args.output)
+    out = check_output_dir(args.output, "-o")
     out.mkdir(parents=True, exist_ok=True)
     data = find_data()
     if data is None:

@@ -1,24 +1,25 @@
 """``gqcar study``: a parametric study of G_ii (paper section 10.1, Figures 12-15).
 
     gqcar study MODEL.json CAR.toml --vary KEY=V1,V2,... [--vary KEY=...]
-                [--order 6] [--wheel FL] -o DIR
+                [--order 6] [--wheel FL] [--reduce] -o DIR
 
-KEY is a dotted key of the car TOML, e.g. ``suspension.stiffness_N_per_mm.front``;
-values are absolute (``29.5``, TOML units), changes (``+25%``, ``-10%``) or
-fractions of the baseline (``75%``).  The baseline is always the first variant;
-several ``--vary`` give the cartesian product of their values.  Writes
-``DIR/study.csv`` (one row per variant), ``DIR/study.png`` (Bode |G_ii| absolute
-and phase, and the unit-step response, overlaid; at most 12 variants drawn,
-evenly picked, baseline included) and prints the table.  Progress goes to stderr.
+KEY is a dotted key of the car TOML, e.g. suspension.stiffness_N_per_mm.front;
+values are absolute and unsigned (29.5 or "29.5 N/mm", in the key's unit),
+changes (+25%, -10%) or fractions of the baseline (75%); a signed number
+without % (+25) is refused as ambiguous.  The baseline is always the first
+variant; several --vary give the cartesian product of their values.  Writes
+DIR/study.csv (one row per variant), DIR/study.json (the same rows and why a
+column is empty), DIR/study.png (Bode |G_ii| absolute and phase, and the
+unit-step response, overlaid; at most 12 variants drawn, evenly picked,
+baseline included) and prints the table.  The reduced model's wheel hop
+(hop_r) is computed for up to 256 variants, for all with --reduce.  Progress
+(variants finished) goes to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
-
-import numpy as np
 
 from gqcar.errors import InputError
 
@@ -40,11 +41,19 @@ def add_parser(subparsers) -> None:
         action="append",
         required=True,
         metavar="KEY=V1,V2,...",
-        help="parameter and values (absolute, +25%%, 75%%); repeat for a cartesian product",
+        help="parameter and values (absolute 29.5, change +25%%, fraction 75%%); repeat for a "
+        "cartesian product",
     )
     p.add_argument("--order", type=int, default=None, help="reduced order (default 6)")
     p.add_argument("--wheel", default=None, help="FL, FR, RL or RR (default FL)")
-    p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
+    p.add_argument(
+        "--reduce",
+        action="store_true",
+        help="reduce every variant (default: only up to 256 variants; ~3 ms each)",
+    )
+    p.add_argument(
+        "-o", "--output", required=True, metavar="DIR", help="output folder (created if missing)"
+    )
     p.set_defaults(run=run, method=None, proper="keep")
 
 
@@ -55,7 +64,7 @@ def _progress(stream=None):
     def report(done: int, total: int) -> None:
         end = "\r" if tty and done < total else "\n"
         print(
-            f"gqcar study: {done}/{total} ({100 * done // max(total, 1)}%)",
+            f"gqcar study: {done}/{total} variants ({100 * done // max(total, 1)}%)",
             end=end,
             file=stream,
             flush=True,
@@ -69,29 +78,43 @@ def _short_label(label: str) -> str:
 
 
 def run(args) -> int:
-    from gqcar.commands.build import read_model, settings
-    from gqcar.io.car_toml import read_car
-    from gqcar.study import parse_vary, run_study
+    import numpy as np
 
-    model = read_model(args.model)
-    car = read_car(args.car)
+    from gqcar.commands.build import check_order, check_output_dir, read_model, settings
+    from gqcar.io.car_toml import read_car
+    from gqcar.io.model_json import check_static_compliance
+
+    car = read_car(args.car)  # first: it never needs the numerical code
     order, wheel, _ = settings(args, car)
+    out = check_output_dir(args.output, "-o")
+    model = read_model(args.model)
+    from gqcar.study import parse_vary, run_study, variant_cars
+
     vary = [parse_vary(v) for v in args.vary]
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a directory")
+    variant_cars(car, vary)  # every value checked before anything is computed
+    check_static_compliance(model, car, str(args.model))
+    check_order(model, car, order, wheel, str(args.model))
     try:
-        result = run_study(model, car, vary, order=order, wheel=wheel, progress=_progress())
+        result = run_study(
+            model,
+            car,
+            vary,
+            order=order,
+            wheel=wheel,
+            progress=_progress(),
+            reduce=True if args.reduce else "auto",
+        )
     except InputError:
         raise
-    except ValueError as e:  # e.g. a model fitted without constraints
-        raise InputError(f"{args.model}: {str(e).splitlines()[0]}") from None
+    except ValueError as e:  # the data cannot carry this chain
+        raise InputError(f"{args.model}: {' '.join(str(e).split())}") from None
 
-    from gqcar.io.steptest_csv import atomic_write_text
+    import json
+
+    from gqcar.io.atomic import atomic_write_text
     from gqcar.plots.response import plot_variants
 
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "study.csv", result.to_csv())
     n = len(result)
     pick = np.unique(np.round(np.linspace(0, n - 1, min(n, MAX_DRAWN))).astype(int))
     labels = [_short_label(result.labels[k]) for k in pick]
@@ -101,11 +124,22 @@ def run(args) -> int:
     title = f"G_{i}{i} ({wheel}): {n} variants" + (
         f" ({len(pick)} drawn, all in study.csv)" if len(pick) < n else ""
     )
-    plot_variants(result.freq_hz, responses, result.t_s, steps, out / "study.png", title)
+    written = []
+    try:
+        atomic_write_text(out / "study.csv", result.to_csv())
+        written.append(out / "study.csv")
+        atomic_write_text(out / "study.json", json.dumps(result.to_dict(), indent=1) + "\n")
+        written.append(out / "study.json")
+        plot_variants(result.freq_hz, responses, result.t_s, steps, out / "study.png", title)
+    except BaseException:
+        for p in written:  # no partial set of outputs
+            p.unlink(missing_ok=True)
+        raise
     print(result.format_table())
     tm = result.timings_s
     print(
         f"{n} variants in {tm['total']:.2f} s (batched kernel {tm['kernel']:.2f} s, "
-        f"reductions {tm['reduce']:.2f} s); wrote {out / 'study.csv'} and {out / 'study.png'}"
+        f"reductions {tm['reduce']:.2f} s); wrote {out / 'study.csv'}, {out / 'study.json'} "
+        f"and {out / 'study.png'}"
     )
     return 0

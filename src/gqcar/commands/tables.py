@@ -11,8 +11,6 @@ is what ``data/fox`` holds.
 
 from __future__ import annotations
 
-import numpy as np
-
 from gqcar.errors import InputError
 
 
@@ -25,11 +23,13 @@ def add_parser(subparsers) -> None:
     p.set_defaults(run=run)
 
 
-def _rows(sigma, omega) -> list[str]:
+def _rows(sigma, omega) -> list[str]:  # numpy arrays
     return [f"{s:10.3f} {w:10.3f}" for s, w in zip(sigma, omega, strict=True)]
 
 
 def run(args) -> int:
+    import numpy as np
+
     import expfit
     from gqcar.commands.simulate import _vehicle
     from gqcar.identify import fit_step_tests

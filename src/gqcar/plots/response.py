@@ -10,16 +10,18 @@
 
 Magnitudes are absolute (m/m, log axis), as in the paper; phases in degrees;
 frequency on a log axis in Hz, 0.1-100 Hz by default.  Every function writes its
-figure atomically and returns the path.
+figure atomically and returns the path, or returns the
+:class:`~matplotlib.figure.Figure` when ``path`` is None (for a notebook).  No
+pyplot: the caller's backend is left alone (:mod:`gqcar.plots.style`).
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from gqcar.plots import style
 
 F_HZ = np.geomspace(0.1, 100.0, 800)
 """Default Bode grid (Hz)."""
@@ -27,61 +29,15 @@ T_S = np.linspace(0.0, 2.0, 801)
 """Default step-response time grid (s), as the paper's ``step(..., 2)``."""
 
 
-def _plt():
-    import matplotlib
-
-    if matplotlib.get_backend().lower() not in ("agg", "pdf", "svg", "ps", "cairo"):
-        try:
-            matplotlib.use("Agg", force=True)
-        except Exception:  # pragma: no cover - a backend already in use
-            pass
-    import matplotlib.pyplot as plt
-
-    return plt
+def _save(fig, path):
+    """Write ``fig`` atomically and return the path; without a path return the figure."""
+    if path is None:
+        return fig
+    return style.savefig(fig, path, dpi=130)
 
 
-def _rc() -> dict:
-    """The report style's rc parameters (:mod:`gqcar.plots.style`), if available."""
-    try:
-        from gqcar.plots import style
-    except ImportError:
-        return {}
-    return dict(getattr(style, "RC", {}))
-
-
-def _save(fig, path) -> Path:
-    """Atomic savefig: a temporary next to ``path``, then rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        from gqcar.plots import style
-
-        if hasattr(style, "savefig"):
-            style.savefig(fig, path)
-            return path
-    except ImportError:
-        pass
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=130, bbox_inches="tight")
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    finally:
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
-    return path
-
-
-def _bode_step_axes(plt, title: str):
-    fig = plt.figure(figsize=(11.0, 5.6))
+def _bode_step_axes(title: str):
+    fig = style.figure(figsize=(11.0, 5.6))
     gs = fig.add_gridspec(2, 2, width_ratios=(1.25, 1.0), hspace=0.08, wspace=0.25)
     ax_mag = fig.add_subplot(gs[0, 0])
     ax_ph = fig.add_subplot(gs[1, 0], sharex=ax_mag)
@@ -93,7 +49,7 @@ def _bode_step_axes(plt, title: str):
     ax_ph.set_xlabel("frequency (Hz)")
     ax_step.set_xlabel("time (s)")
     ax_step.set_ylabel("displacement per unit ground step (m/m)")
-    plt.setp(ax_mag.get_xticklabels(), visible=False)
+    ax_mag.tick_params(labelbottom=False)
     for ax in (ax_mag, ax_ph, ax_step):
         ax.grid(True, which="both", alpha=0.3)
     fig.suptitle(title)
@@ -129,14 +85,13 @@ def plot_variants(
         path: output file (format from the suffix: .png, .pdf, .svg).
         title: figure title.
     """
-    plt = _plt()
-    with plt.rc_context(_rc()):
-        return _save(_variants_figure(plt, freq_hz, responses, t, steps, title), path)
+    with style.rc_context():
+        return _save(_variants_figure(freq_hz, responses, t, steps, title), path)
 
 
-def _variants_figure(plt, freq_hz, responses, t, steps, title):
+def _variants_figure(freq_hz, responses, t, steps, title):
     f = np.asarray(freq_hz, float)
-    fig, ax_mag, ax_ph, ax_step = _bode_step_axes(plt, title)
+    fig, ax_mag, ax_ph, ax_step = _bode_step_axes(title)
     styles = ["-", "--", "-.", ":"]
     for k, (label, G) in enumerate(responses.items()):
         G = np.asarray(G)
@@ -196,19 +151,17 @@ def plot_quarter_car(result, path, reference=None, f_hz=F_HZ, t_s=T_S) -> Path:
 
 def plot_orders(result, path, orders=range(2, 11), f_hz=F_HZ) -> Path:
     """Figure 10: Bode magnitude of reduced orders vs the full model; Hankel singular values."""
-    plt = _plt()
-    with plt.rc_context(_rc()):
-        return _save(_orders_figure(plt, result, orders, f_hz), path)
+    with style.rc_context():
+        return _save(_orders_figure(result, orders, f_hz), path)
 
 
-def _orders_figure(plt, result, orders, f_hz):
+def _orders_figure(result, orders, f_hz):
     from gqcar.lti.reduction import balred
 
     f = np.asarray(f_hz, float)
     s = 2j * np.pi * f
-    fig, (ax, ax_h) = plt.subplots(
-        1, 2, figsize=(11.0, 4.6), gridspec_kw={"width_ratios": (1.6, 1)}
-    )
+    fig = style.figure(figsize=(11.0, 4.6))
+    ax, ax_h = fig.subplots(1, 2, gridspec_kw={"width_ratios": (1.6, 1)})
     ax.loglog(
         f,
         np.abs(result.G_ii.frequency_response(s)[:, 0, 0]),

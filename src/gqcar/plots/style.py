@@ -1,4 +1,12 @@
-"""One report style for every gqcar figure: Agg backend, sizes, grid, colours, atomic save.
+"""One report style for every gqcar figure: sizes, grid, colours, atomic save.
+
+Figures are made with the object API (:class:`matplotlib.figure.Figure`,
+rendered by :class:`~matplotlib.backends.backend_agg.FigureCanvasAgg` or the
+vector backend of the file's suffix) and never through :mod:`matplotlib.pyplot`:
+importing or calling :mod:`gqcar.plots` neither selects a backend nor registers
+figures with pyplot, so a notebook user's backend and open figures are left
+alone.  The returned :class:`~matplotlib.figure.Figure` displays inline in a
+notebook like any other.
 
 Units go in the axis labels (``"time [s]"``, ``"displacement [mm/kN]"``).
 Corner colours are fixed across figures so FL is always the same colour.
@@ -10,13 +18,7 @@ import io
 import os
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg", force=False)
-
-import matplotlib.pyplot as plt  # noqa: E402
-
-from gqcar.corners import CORNERS  # noqa: E402
+from gqcar.corners import CORNERS
 
 CORNER_COLOURS: dict[str, str] = dict(
     zip(CORNERS, ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e"), strict=True)
@@ -39,45 +41,68 @@ RC = {
     "axes.spines.right": False,
     "savefig.bbox": "tight",
 }
+FORMATS = ("png", "pdf", "svg")
+"""Image formats written (from the file's suffix)."""
+
+
+def rc_context():
+    """The report style as a :func:`matplotlib.rc_context` (changes nothing outside it)."""
+    import matplotlib
+
+    return matplotlib.rc_context(RC)
+
+
+def figure(**kwargs):
+    """A new :class:`~matplotlib.figure.Figure` (not known to pyplot) with an Agg canvas."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(**kwargs)
+    FigureCanvasAgg(fig)
+    return fig
 
 
 def subplots(nrows: int = 1, ncols: int = 1, **kwargs):
-    """``plt.subplots`` in the report style; the axes array is always 2-D."""
-    with plt.rc_context(RC):
-        fig, axes = plt.subplots(
-            nrows,
-            ncols,
+    """Like ``plt.subplots`` in the report style, without pyplot; the axes array is always 2-D."""
+    with rc_context():
+        fig = figure(
             figsize=(PANEL_SIZE_IN[0] * ncols, PANEL_SIZE_IN[1] * nrows),
-            squeeze=False,
             dpi=DPI,
-            **{"layout": "constrained", **kwargs},
+            layout=kwargs.pop("layout", "constrained"),
         )
+        axes = fig.subplots(nrows, ncols, squeeze=False, **kwargs)
     for ax in axes.flat:
         ax.grid(True, alpha=RC["grid.alpha"], linewidth=RC["grid.linewidth"])
     return fig, axes
 
 
-def savefig(fig, path: str | os.PathLike) -> Path:
-    """Render ``fig`` and write it to ``path`` atomically (temporary file, then rename).
+def image_format(path: str | os.PathLike) -> str:
+    """The format of an image file from its suffix; :class:`InputError` for an unknown one."""
+    from gqcar.errors import InputError
 
-    The format follows the suffix (png, pdf, svg).  The figure is closed.
-    """
-    path = Path(path)
-    fmt = path.suffix.lstrip(".").lower() or "png"
+    fmt = Path(path).suffix.lstrip(".").lower() or "png"
+    if fmt not in FORMATS:
+        raise InputError(f"{path}: unknown image format {fmt!r} (use .png, .pdf or .svg)")
+    return fmt
+
+
+def render(fig, fmt: str = "png", dpi: int = DPI) -> bytes:
+    """The image bytes of ``fig`` in the report style."""
     buf = io.BytesIO()
-    try:
-        with plt.rc_context(RC):
-            fig.savefig(buf, format=fmt, dpi=DPI)
-    finally:
-        plt.close(fig)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_bytes(buf.getvalue())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise
+    with rc_context():
+        fig.savefig(buf, format=fmt, dpi=dpi)
+    return buf.getvalue()
+
+
+def savefig(fig, path: str | os.PathLike, dpi: int = DPI) -> Path:
+    """Render ``fig`` and write it to ``path`` atomically (:mod:`gqcar.io.atomic`).
+
+    The format follows the suffix (png, pdf, svg); the file gets the usual
+    permissions (0644 under umask 022).  Nothing is written if rendering fails.
+    """
+    from gqcar.io.atomic import atomic_write_bytes, check_target
+
+    path = check_target(path)
+    data = render(fig, image_format(path), dpi)
+    atomic_write_bytes(path, data)
     return path
