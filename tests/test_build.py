@@ -123,14 +123,36 @@ def test_table4_eq27():
     assert QuarterCar.from_car(car).wheel_hop_eq27_hz() == pytest.approx(12.4, abs=0.05)
 
 
-def test_unconstrained_fit_refused_with_remedy(setup):
+def test_static_compliance_model_builds(setup):
+    """A model with a residual compliance (relative degree zero) goes through build (Maxwell)."""
+    model, car, r0 = setup
+    md = syn.unconstrained(model)
+    r = build(md, car)
+    assert r.full_order == r0.full_order + 4  # one Maxwell state per corner (all dC != 0)
+    f = np.geomspace(0.1, 50, 40)
+    fd = frequency_domain_g_ii(md, car, f)
+    np.testing.assert_allclose(r.frequency_response(f)["full"], fd, rtol=1e-9, atol=0)
+    assert r.dc_gain_reduced == pytest.approx(r.dc_gain, rel=1e-9)
+    # the fast real Maxwell poles are discarded by the reduction: G_red keeps the hop
+    assert 5.0 < r.wheel_hop_hz < 30.0
+    assert r.to_result_json()["model"]["static_compliance"] is True
+
+
+def test_unstable_maxwell_poles_refused(setup):
+    """New damping below the test damping with a static compliance: an unstable real pole."""
+    from gqcar.build import UnstableChainError
+    from gqcar.params import Axles, Suspension
+
     model, car, _ = setup
-    bad = syn.unconstrained(model)
-    with pytest.raises(ValueError, match="constraints"):
-        build(bad, car)
-    # the frequency-domain chain stays available
-    g = frequency_domain_g_ii(bad, car, [1.0, 10.0])
-    assert np.all(np.isfinite(g))
+    md = syn.unconstrained(model)
+    soft = car.replace(
+        suspension=Suspension(car.suspension.stiffness_N_per_m, Axles(300.0, 760.0))
+    )  # front 0.30 < 0.50 N s/mm of the test
+    with pytest.raises(UnstableChainError, match="Maxwell poles") as info:
+        build(md, soft)
+    assert np.all(info.value.poles.real > 0)
+    # the same car without a static compliance is fine
+    assert build(model, soft).order == 6
 
 
 @pytest.mark.parametrize(
@@ -158,6 +180,7 @@ def test_figures(setup, tmp_path):
         "variants",
     )
     assert p.exists() and p.stat().st_size > 1000
+    (tmp_path / "sub").mkdir()  # the plot functions no longer create directories
     p = plot_orders(r, tmp_path / "sub" / "orders.png", orders=(2, 4), f_hz=f)
     assert p.exists()
     assert sorted(x.name for x in tmp_path.rglob("*")) == ["orders.png", "sub", "v.png"]
@@ -189,3 +212,31 @@ def test_reduction_warns_when_a_large_hankel_value_is_discarded():
     object.__setattr__(fake, "wheel_hop_eq27_hz", 14.3)
     (w,) = fake.warnings
     assert "no pole pair near the wheel-hop estimate" in w
+
+
+def test_paper_unconstrained_j3_fit_builds():
+    """The paper's own setting (j = 3, no constraints: x(0) = D != 0) goes through build.
+
+    Its G has the paper's 36 states (section 8: "the elements of G(s) are of 36th
+    order"): 8 j = 24 body states, 8 unsprung states and 4 Maxwell states (every
+    damping changes between Table 2's rows), the fast real poles of Appendix C.
+    """
+    from gqcar.chain import maxwell_poles
+    from gqcar.identify import fit_step_tests
+    from gqcar.io.car_toml import default_car_path, read_car
+    from gqcar.io.steptest_csv import read_step_tests
+
+    root = Path(__file__).resolve().parents[1]
+    ident = fit_step_tests(read_step_tests(root / "data" / "fox"), 3, constraints=False)
+    model = ident.model
+    assert model.has_static_compliance
+    car = read_car(default_car_path())
+    r = build(model, car)
+    assert r.full_order == 36
+    fast = maxwell_poles(model, car)
+    assert fast.size == 4 and np.all(fast < -1e4)  # the ~1e4 rad/s and faster real poles
+    f = np.geomspace(0.1, 100, 60)
+    fd = frequency_domain_g_ii(model, car, f)
+    np.testing.assert_allclose(r.frequency_response(f)["full"], fd, rtol=1e-9, atol=0)
+    assert r.dc_gain_reduced == pytest.approx(r.dc_gain, rel=1e-9)
+    assert r.wheel_hop_hz == pytest.approx(r.wheel_hop_eq27_hz, rel=0.05)

@@ -59,7 +59,12 @@ def with_suspension(body: dict, k: np.ndarray, c: np.ndarray) -> tuple[np.ndarra
 
 
 def exact_modal_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, E: np.ndarray) -> ModalModel:
-    """Exact eq. (1) form of the step responses of ``M q'' + C q' + K q = E f`` at E^T q."""
+    """Exact residue form of ``M q'' + C q' + K q = E f`` at E^T q (no static term).
+
+    ``E^T (s^2 M + s C + K)^-1 E = Cp (sI - A)^-1 B`` with the first-order form
+    ``(A, B, Cp)``; its eigen-decomposition ``A = V diag(lambda) V^-1`` gives the
+    residue matrices ``(Cp v_i)(w_i B)`` at each eigenvalue.
+    """
     n = M.shape[0]
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
@@ -71,19 +76,8 @@ def exact_modal_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, E: np.ndarray
     assert np.count_nonzero(upper) == n, "synthetic system must be underdamped"
     idx = np.flatnonzero(upper)
     idx = idx[np.argsort(lam[idx].imag)]
-    coef = np.zeros((4, 4, 2 * n + 1))
-    coef[:, :, 0] = (E.T @ np.linalg.solve(K, E)).T
-    for k, i in enumerate(idx):
-        r = np.outer(Cp @ V[:, i], W[i] @ B) / lam[i]  # [point, excited]
-        coef[:, :, 2 * k + 1] = (-2.0 * r.imag).T  # sin
-        coef[:, :, 2 * k + 2] = (2.0 * r.real).T  # cos
-    return ModalModel(
-        sigma=-lam[idx].real,
-        omega=lam[idx].imag,
-        coefficients_m_per_N=coef,
-        zero_initial_displacement=True,
-        zero_initial_velocity=True,
-    )
+    res = np.stack([np.outer(Cp @ V[:, i], W[i] @ B).T for i in idx], axis=-1)  # [e, p, k]
+    return ModalModel(-lam[idx].real, lam[idx].imag, res)
 
 
 def exact_receptance(M, C, K, E, s) -> np.ndarray:
@@ -110,20 +104,28 @@ def relative_error(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def relative_degree_one(model: ModalModel) -> ModalModel:
-    """x(0) = 0 kept, x'(0) != 0: perturb the sine coefficients (they do not touch x(0))."""
-    coef = model.coefficients_m_per_N.copy()
+    """D = 0 kept, x'(0) = sum 2 Re r != 0: perturb the real parts of the first residues."""
+    res = model.residues_m_per_N.copy()
     delta = np.array(
         [[2.0, 0.5, -0.3, 0.1], [0.5, 2.0, 0.1, -0.3], [-0.3, 0.1, 1.5, 0.4], [0.1, -0.3, 0.4, 1.5]]
     )
-    coef[:, :, 1] += 0.05 * np.abs(coef[:, :, 1]).max() * delta
-    return ModalModel(model.sigma, model.omega, coef, zero_initial_displacement=True)
+    res[:, :, 0] += 0.05 * np.abs(res[:, :, 0]).max() * delta
+    return model.replace(residues_m_per_N=res)
+
+
+def static_compliance(seed: int = 0, scale: float = 1e-7) -> np.ndarray:
+    """A random symmetric positive definite 4x4 compliance (m/N), laterally symmetric."""
+    rng = np.random.default_rng(seed)
+    G = rng.normal(size=(4, 4))
+    D = G @ G.T / 4.0 + np.eye(4)
+    P = np.eye(4)[[1, 0, 3, 2]]
+    D = 0.5 * (D + P @ D @ P)
+    return scale * D / np.abs(D).max()
 
 
 def unconstrained(model: ModalModel) -> ModalModel:
-    """x(0) != 0 (as a fit without constraints): perturb R0."""
-    coef = model.coefficients_m_per_N.copy()
-    coef[:, :, 0] += 0.02 * np.abs(coef[:, :, 0]).max() * np.eye(4)
-    return ModalModel(model.sigma, model.omega, coef)
+    """x(0) = D != 0 (as a fit with a residual compliance): add a static compliance."""
+    return model.replace(static_compliance_m_per_N=static_compliance())
 
 
 @pytest.fixture(scope="module")
@@ -137,14 +139,16 @@ def setup():
 
 
 def test_exact_model_starts_at_rest(setup):
-    _, model, _, _ = setup
+    body, model, K, _ = setup
     x0, v0 = initial_values(model)
-    scale = np.abs(model.coefficients_m_per_N).max()
-    assert np.abs(x0).max() < 1e-12 * scale
-    assert np.abs(v0).max() < 1e-12 * scale * model.omega.max()
-    # the modal form reproduces the static compliance at large t
+    assert not model.has_static_compliance and np.all(x0 == 0.0)
+    scale = np.abs(model.residues_m_per_N).max()
+    assert np.abs(v0).max() < 1e-12 * scale  # a mechanical receptance: relative degree two
+    assert model.zero_initial_velocity
+    # the step response settles on the static compliance E^T K^-1 E
     x_inf = model.step_response(np.array([60.0]))[..., 0]
-    np.testing.assert_allclose(x_inf, model.coefficients_m_per_N[:, :, 0], rtol=1e-12, atol=0)
+    static = body["E"].T @ np.linalg.solve(K, body["E"])
+    np.testing.assert_allclose(x_inf, static.T, rtol=1e-10, atol=0)
 
 
 def test_frequency_response_equals_exact_receptance(setup):
@@ -159,12 +163,16 @@ def test_frequency_response_equals_exact_receptance(setup):
 
 
 def test_transpose_convention():
-    """H[p, e] is the response at p to a force at e: coefficients[e, p] transposed."""
-    coef = np.zeros((4, 4, 3))
-    coef[0, 2, 0] = 1.0  # static response at RL to a force at FL
-    model = ModalModel(np.array([1.0]), np.array([5.0]), coef)
+    """H[p, e] is the response at p to a force at e: the model's arrays are [e, p]."""
+    res = np.zeros((4, 4, 1), complex)
+    res[0, 2, 0] = 1.0  # response at RL to a force at FL
+    D = np.zeros((4, 4))
+    D[0, 1] = 3.0  # static response at FR to a force at FL
+    model = ModalModel(np.array([1.0]), np.array([5.0]), res, D)
+    p = -1.0 + 5.0j
     H = receptance_frequency_response(model, np.array([1j]))[0]
-    assert H[2, 0] == 1.0 and H[0, 2] == 0.0
+    assert H[2, 0] == pytest.approx(1 / (1j - p) + 1 / (1j - np.conj(p)), rel=1e-14)
+    assert H[0, 2] == 0.0 and H[1, 0] == 3.0 and H[0, 1] == 0.0
 
 
 @pytest.mark.parametrize("rank_rtol", [None, 1e-10])
@@ -173,7 +181,8 @@ def test_state_space_equals_formula_relative_degree_two(setup, rank_rtol):
     ss = receptance_state_space(model, rank_rtol=rank_rtol)
     assert ss.n_inputs == 4 and ss.n_outputs == 8
     assert ss.n_states == (8 * model.n_pairs if rank_rtol is None else 2 * model.n_pairs)
-    assert np.all(ss.D == 0.0)
+    assert np.all(ss.D[:4] == 0.0)
+    assert np.abs(ss.D[4:]).max() < 1e-12 * np.abs(ss.C[4:]).max()
     s = np.concatenate([S_AXIS, S_OFF])
     H = receptance_frequency_response(model, s)
     R = ss.frequency_response(s)
@@ -187,8 +196,8 @@ def test_state_space_relative_degree_one(setup):
     m1 = relative_degree_one(model)
     x0, v0 = initial_values(m1)
     ss = receptance_state_space(m1)
-    assert np.all(ss.D[:4] == 0.0)
-    np.testing.assert_allclose(ss.D[4:], v0, rtol=1e-12, atol=0)
+    assert np.all(ss.D[:4] == 0.0) and not m1.zero_initial_velocity
+    np.testing.assert_allclose(ss.D[4:], v0, rtol=1e-12, atol=1e-12 * np.abs(v0).max())
     assert np.abs(v0).max() > 0
     s = np.concatenate([S_AXIS[1:], S_OFF])
     H = receptance_frequency_response(m1, s)
@@ -197,24 +206,26 @@ def test_state_space_relative_degree_one(setup):
     assert relative_error(R[:, 4:], s[:, None, None] * H) < 1e-9
 
 
-def test_unconstrained_model(setup):
+def test_static_compliance_model(setup):
     _, model, _, _ = setup
     mu = unconstrained(model)
-    with pytest.raises(ValueError, match="zero_initial_displacement"):
+    with pytest.raises(ValueError, match="velocity output s H"):
         receptance_state_space(mu)
     ss = receptance_state_space(mu, outputs="displacement")
     x0, _ = initial_values(mu)
     np.testing.assert_array_equal(ss.D, x0)
+    np.testing.assert_array_equal(x0, static_compliance().T)
     s = np.concatenate([S_AXIS, S_OFF])
-    assert relative_error(ss.frequency_response(s), receptance_frequency_response(mu, s)) < 1e-9
+    ref = receptance_frequency_response(model, s) + static_compliance().T[None]
+    assert relative_error(ss.frequency_response(s), ref) < 1e-9
 
 
 def test_zero_omega_pair_is_a_real_pole():
-    """A pair with omega = 0 is b e^{-sigma t}: H = b s/(s + sigma) (no division by omega)."""
+    """A pair with omega = 0, x(t) = 1 - e^{-2t}: H = 2/(s + 2) (no division by omega)."""
     coef = np.zeros((4, 4, 3))
     coef[:, :, 0] = np.eye(4)
     coef[:, :, 2] = -np.eye(4)  # x(t) = 1 - e^{-2t}
-    model = ModalModel(np.array([2.0]), np.array([0.0]), coef)
+    model = ModalModel.from_step_coefficients(np.array([2.0]), np.array([0.0]), coef)
     s = np.array([0.5j, 3.0 + 1.0j])
     H = receptance_frequency_response(model, s)
     np.testing.assert_allclose(H[:, 0, 0], 2.0 / (s + 2.0), rtol=1e-14)
@@ -224,39 +235,38 @@ def test_zero_omega_pair_is_a_real_pole():
 
 def test_half_assembly_equals_four_tests():
     body, model = paper_body_model(seed=3)
-    coef = model.coefficients_m_per_N
+    model = unconstrained(model)  # with a (laterally symmetric) static compliance
+    res = model.residues_m_per_N
+    D = model.static_compliance_m_per_N
     half = assemble_from_half(
-        model.sigma,
-        model.omega,
-        coef[0],
-        coef[2],
-        zero_initial_displacement=True,
-        zero_initial_velocity=True,
+        model.sigma, model.omega, res[0], res[2], static_fl=D[0], static_rl=D[2]
     )
-    assert half.coefficients_m_per_N.shape == coef.shape
-    scale = np.abs(coef).max()
-    assert np.abs(half.coefficients_m_per_N - coef).max() < 1e-12 * scale
-    # everything downstream is the same
+    assert half.residues_m_per_N.shape == res.shape
+    assert np.abs(half.residues_m_per_N - res).max() < 1e-12 * np.abs(res).max()
+    assert np.abs(half.static_compliance_m_per_N - D).max() < 1e-12 * np.abs(D).max()
+    # the step-basis (MODEL/1) route gives the same model
+    coef = model.coefficients_m_per_N
+    old = assemble_from_half(model.sigma, model.omega, coef[0], coef[2])
     s = S_AXIS[1:]
-    assert (
-        relative_error(
-            receptance_frequency_response(half, s), receptance_frequency_response(model, s)
-        )
-        < 1e-12
-    )
+    ref = receptance_frequency_response(model, s)
+    assert relative_error(receptance_frequency_response(half, s), ref) < 1e-12
+    assert relative_error(receptance_frequency_response(old, s), ref) < 1e-12
     # rows other than FL and RL are ignored
-    junk = coef.copy()
+    junk = res.copy()
     junk[1] = junk[3] = np.nan
-    again = complete_from_half(ModalModel(model.sigma, model.omega, junk, True, True))
-    np.testing.assert_array_equal(again.coefficients_m_per_N, half.coefficients_m_per_N)
-    assert again.zero_initial_displacement and again.zero_initial_velocity
+    again = complete_from_half(model.replace(residues_m_per_N=junk))
+    np.testing.assert_array_equal(again.residues_m_per_N, half.residues_m_per_N)
+    with pytest.raises(ValueError, match="residues of shape"):
+        assemble_from_half(model.sigma, model.omega, res[0][:, :2], res[2])
 
 
 def test_half_assembly_pattern():
     """The exact index pattern of the paper's section 9 Matlab code."""
-    fl = np.arange(4.0)[:, None] + 10.0  # H1(1..4) = 10, 11, 12, 13
-    rl = np.arange(4.0)[:, None] + 20.0  # H3(1..4) = 20 .. 23 (only H3(3), H3(4) used)
-    m = assemble_from_half(np.zeros(0), np.zeros(0), fl, rl)
-    H = m.coefficients_m_per_N[:, :, 0].T  # [point, excited]
+    fl = np.arange(4.0) + 10.0  # H1(1..4) = 10, 11, 12, 13
+    rl = np.arange(4.0) + 20.0  # H3(1..4) = 20 .. 23 (only H3(3), H3(4) used)
+    m = assemble_from_half(
+        np.zeros(0), np.zeros(0), np.zeros((4, 0)), np.zeros((4, 0)), static_fl=fl, static_rl=rl
+    )
+    H = m.static_compliance_m_per_N.T  # [point, excited]
     expected = np.array([[10, 11, 12, 13], [11, 10, 13, 12], [12, 13, 22, 23], [13, 12, 23, 22]])
     np.testing.assert_array_equal(H, expected)

@@ -25,11 +25,14 @@ dropped that term by hand.  Here the choice is explicit:
   numerator term.  The DC gain is unchanged, the high-frequency gain becomes 0.
 * ``proper="zero_d"`` (library only): set ``D = 0``, shifting the DC gain by ``-D_red``.
 
-**Unconstrained fits.**  A model fitted without the ``x(0) = 0`` constraints has
-a residual-compliance feedthrough in H, so the state-space chain would be
-improper: :func:`build` raises ``ValueError`` naming the remedy (refit with the
-constraints); :func:`gqcar.chain.chain_frequency_response` stays available for
-such a model (and :func:`frequency_domain_g_ii` wraps it).
+**Models with a static compliance** (a residual compliance fitted for the modes
+above the band, or the paper's unconstrained eq. (1), whose ``x(0) != 0``): H has
+relative degree zero and the chain realises the Maxwell elements it implies
+exactly (:mod:`gqcar.chain`); G keeps a few fast real poles (the paper's ~1e4
+rad/s), which the reduction discards.  A new damping below the test damping
+makes those poles unstable (the model's compliance stands for modes whose mass
+it does not carry); :func:`build` then raises :class:`UnstableChainError`
+(the frequency-domain chain, :func:`frequency_domain_g_ii`, still works).
 """
 
 from __future__ import annotations
@@ -39,41 +42,40 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from gqcar.chain import chain_frequency_response, ground_to_body
+from gqcar.chain import chain_frequency_response, ground_to_body, maxwell_poles
 from gqcar.corners import CORNERS, corner_index
+from gqcar.lti.modes import HOP_BAND_HZ, HOP_MAX_DAMPING, Mode, modes_of, real_poles, wheel_hop_mode
 from gqcar.lti.reduction import BalredResult, balred
 from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
-from gqcar.quarter_car import Mode, QuarterCar, modes_of
+from gqcar.quarter_car import QuarterCar
 
 FORMAT = "gqcar.Result/1"
 
-HOP_BAND_HZ = (5.0, 30.0)
-"""Pole pairs considered for wheel hop (natural frequency)."""
-HOP_MAX_DAMPING = 0.7
+__all__ = [
+    "HOP_BAND_HZ",
+    "HOP_MAX_DAMPING",
+    "BuildResult",
+    "UnstableChainError",
+    "build",
+    "frequency_domain_g_ii",
+    "poly_text",
+    "wheel_hop_mode_near",
+]
+
+
+class UnstableChainError(ValueError):
+    """G has poles in the right half-plane: nothing to reduce (``poles`` lists them, rad/s)."""
+
+    def __init__(self, message: str, poles: np.ndarray):
+        super().__init__(message)
+        self.poles = poles
 
 
 def wheel_hop_mode_near(modes: list[Mode], estimate_hz: float) -> Mode:
-    """The wheel-hop pair: of the pairs in :data:`HOP_BAND_HZ` with damping below
-    :data:`HOP_MAX_DAMPING`, the one nearest (in log frequency) to the eq. (27) estimate.
-
-    Why not simply the fastest pair (:func:`gqcar.quarter_car.wheel_hop_mode`):
-    a reduced model of order >= 8 of a car with a flexible frame keeps a frame
-    mode (18.4 Hz torsion on the reference vehicle) above the hop, which the
-    "fastest pair" rule would report as wheel hop.  Eq. (27) (sprung mass held
-    still) is within ~5% of the true hop in every case of Table 4, much closer
-    than any body or frame mode.
-    """
-    lo, hi = HOP_BAND_HZ
-    cands = [m for m in modes if lo <= m.frequency_hz <= hi and m.damping_ratio < HOP_MAX_DAMPING]
-    if not cands:
-        found = ", ".join(f"{m.frequency_hz:.3g} Hz (zeta {m.damping_ratio:.2f})" for m in modes)
-        raise ValueError(
-            f"no pole pair in {lo}-{hi} Hz with damping < {HOP_MAX_DAMPING}; "
-            f"modes: {found or 'none'}"
-        )
-    return min(cands, key=lambda m: abs(math.log(m.frequency_hz / estimate_hz)))
+    """The wheel-hop pair nearest the eq. (27) estimate (:func:`gqcar.lti.modes.wheel_hop_mode`)."""
+    return wheel_hop_mode(modes, estimate_hz)
 
 
 HSV_WARN_RATIO = 0.01
@@ -256,6 +258,7 @@ class BuildResult:
                 "n_pairs": self.model.n_pairs,
                 "zero_initial_displacement": bool(self.model.zero_initial_displacement),
                 "zero_initial_velocity": bool(self.model.zero_initial_velocity),
+                "static_compliance": bool(self.model.has_static_compliance),
             },
             **self.extra,
         }
@@ -340,7 +343,7 @@ def build(
     """The chain H -> Hf -> Hn -> G (eq. 6-25) and the balanced reduction of G_ii (section 8).
 
     Args:
-        model: fitted modal model with the initial-condition constraints.
+        model: fitted modal model (with or without a static compliance).
         car: test suspension (Do), new suspension (Dn), unsprung masses and tyres.
         order: reduced order n (the paper: 6).
         wheel: corner i of G_ii.
@@ -348,8 +351,8 @@ def build(
         proper: ``"keep"`` (default) or ``"drop"`` the reduced feedthrough (module docstring).
 
     Raises:
-        ValueError: unknown wheel/method/proper, order out of range, or a model
-            fitted without constraints (message names the remedy).
+        ValueError: unknown wheel/method/proper, order out of range.
+        UnstableChainError: G has unstable poles (module docstring).
     """
     if wheel not in CORNERS:
         raise ValueError(f"wheel must be one of {', '.join(CORNERS)}, got {wheel!r}")
@@ -358,13 +361,30 @@ def build(
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 1:
         raise ValueError(f"order must be an integer >= 1, got {order!r}")
     i = corner_index(wheel)
-    G = ground_to_body(model, car)  # ValueError for unconstrained fits
+    G = ground_to_body(model, car)
+    p_all = G.poles()
+    if np.any(p_all.real >= 0.0):
+        bad = p_all[p_all.real >= 0.0]
+        fast = maxwell_poles(model, car)
+        why = (
+            " (the Maxwell poles of the static compliance in series with the dampers: "
+            "new damping below the test damping, or a compliance that is not positive "
+            "definite)"
+            if np.any(np.real(fast) > 0)
+            else ""
+        )
+        raise UnstableChainError(
+            f"G has {bad.size} unstable pole(s), largest real part {bad.real.max():.4g} "
+            f"rad/s{why}; balanced reduction needs a stable system (the frequency-domain "
+            "chain, gqcar.chain.chain_frequency_response, still applies)",
+            bad,
+        )
     G_ii = G.subsystem(i, i)
     red = balred(G_ii, int(order), method=method, proper=proper)
     num, den = red.tf()
     poles = red.reduced.poles()
     modes = modes_of(poles)
-    real = np.sort(poles[np.abs(poles.imag) <= 1e-9 * np.maximum(np.abs(poles), 1e-300)].real)
+    real = real_poles(poles)
     qc = QuarterCar.from_car(car, wheel)
     eq27 = qc.wheel_hop_eq27_hz()
     return BuildResult(

@@ -32,13 +32,25 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 
 from gqcar.corners import FRONT_REAR, corner_index
+from gqcar.lti.modes import HOP_BAND_HZ, HOP_MAX_DAMPING, Mode, modes_of
+from gqcar.lti.modes import wheel_hop_mode as _wheel_hop_mode
 from gqcar.lti.statespace import StateSpace
 from gqcar.params import N_PER_MM, CarParameters
+
+__all__ = [
+    "PAPER_SPRUNG_MASS_KG",
+    "Mode",
+    "QuarterCar",
+    "modes_of",
+    "wheel_hop_eq26_damping",
+    "wheel_hop_eq27_hz",
+    "wheel_hop_from_poles",
+    "wheel_hop_mode",
+]
 
 PAPER_SPRUNG_MASS_KG = 548.0 / 4.0
 """Table 7: a quarter of the 548 kg sprung mass (Appendix D)."""
@@ -170,68 +182,24 @@ def wheel_hop_eq26_damping(
     return c / (2.0 * math.sqrt(k * unsprung_mass_kg))
 
 
-class Mode(NamedTuple):
-    """A complex pole pair: natural frequency |p|/2pi (Hz), damping -Re p/|p|, pole (Im > 0)."""
-
-    frequency_hz: float
-    damping_ratio: float
-    pole: complex
-
-
-def _poles(sys_or_poles: StateSpace | np.ndarray) -> np.ndarray:
-    if isinstance(sys_or_poles, StateSpace):
-        return sys_or_poles.poles()
-    return np.asarray(sys_or_poles, dtype=complex).ravel()
-
-
-def modes_of(sys_or_poles: StateSpace | np.ndarray) -> list[Mode]:
-    """The complex pole pairs as :class:`Mode` (one per pair, Im p > 0), sorted by frequency.
-
-    Real poles are not modes and are left out.  Accepts a system or an array of poles.
-    """
-    p = _poles(sys_or_poles)
-    upper = p[p.imag > 1e-9 * np.maximum(np.abs(p), 1e-300)]
-    modes = [
-        Mode(float(abs(q) / (2 * math.pi)), float(-q.real / abs(q)), complex(q)) for q in upper
-    ]
-    return sorted(modes, key=lambda m: m.frequency_hz)
-
-
 def wheel_hop_mode(
     sys_or_poles: StateSpace | np.ndarray,
-    band_hz: tuple[float, float] = (5.0, 30.0),
-    max_damping: float = 0.7,
+    band_hz: tuple[float, float] = HOP_BAND_HZ,
+    max_damping: float = HOP_MAX_DAMPING,
 ) -> Mode:
-    """The wheel-hop pole pair of a (reduced) model, section 10.2 / Table 4.
+    """The fastest pole pair in ``band_hz`` with damping below ``max_damping`` (section 10.2).
 
-    Rule: among the complex pole pairs with natural frequency ``|p|/2pi`` in
-    ``band_hz`` (inclusive) and damping ratio below ``max_damping``, the one
-    with the **highest** natural frequency.  The body modes (1.8 and 2.6 Hz in
-    the paper) lie below the band; the wheel-hop mode (10-15 Hz for
-    M_u = 34-56 kg) is the fastest lightly/moderately damped pair of the
-    6th-order G_red (the paper's Appendix C G_red gives 11.81 Hz, zeta 0.115:
-    Table 4's 11.8 Hz).  ``ValueError`` when no pair qualifies.
+    :func:`gqcar.lti.modes.wheel_hop_mode` without an estimate.  For the
+    6th-order G_red of Appendix C it gives 11.81 Hz, zeta 0.115 (Table 4's
+    11.8 Hz).  ``NoWheelHopError`` (a ValueError) when no pair qualifies.
     """
-    lo, hi = band_hz
-    cands = [
-        m
-        for m in modes_of(sys_or_poles)
-        if lo <= m.frequency_hz <= hi and m.damping_ratio < max_damping
-    ]
-    if not cands:
-        found = ", ".join(
-            f"{m.frequency_hz:.3g} Hz (zeta {m.damping_ratio:.2f})" for m in modes_of(sys_or_poles)
-        )
-        raise ValueError(
-            f"no pole pair in {lo}-{hi} Hz with damping < {max_damping}; modes: {found or 'none'}"
-        )
-    return cands[-1]
+    return _wheel_hop_mode(sys_or_poles, None, band_hz, max_damping)
 
 
 def wheel_hop_from_poles(
     sys_or_poles: StateSpace | np.ndarray,
-    band_hz: tuple[float, float] = (5.0, 30.0),
-    max_damping: float = 0.7,
+    band_hz: tuple[float, float] = HOP_BAND_HZ,
+    max_damping: float = HOP_MAX_DAMPING,
 ) -> float:
-    """Wheel-hop natural frequency in Hz (RESULT.json ``wheel_hop_hz``), :func:`wheel_hop_mode`."""
+    """Wheel-hop natural frequency in Hz of :func:`wheel_hop_mode`."""
     return wheel_hop_mode(sys_or_poles, band_hz, max_damping).frequency_hz

@@ -59,6 +59,23 @@ What is reported (the reduction)
 * Responses, peaks, step features and DC gain are those of the **full-order**
   ``G_ii`` (exact for the identified model); the reduced model with 'MatchDC'
   has the same DC gain.
+
+Ride and road holding (optional)
+--------------------------------
+With ``road=`` (a :class:`gqcar.ride.RoadSpec`, ISO 8608 class and left-right
+coherence) and ``speeds_mps=``, every variant also drives all four wheels over
+the road (the rear ones ``wheelbase / v`` later; the car's ``[geometry]`` is
+required) and the study gains, per speed and corner, for the generalized model
+and for the classic quarter car (:mod:`gqcar.ride.metrics`): the ISO 2631-1
+W_k-weighted body acceleration RMS, the dynamic tyre load RMS (N and relative to
+the static tyre load), the suspension travel RMS, and the worst corner's
+weighted acceleration and relative tyre load; plus the static tyre loads.  They
+are computed by :func:`gqcar.ride.study.ride_variants` (batched
+:func:`gqcar.ride.ride_batch`); :attr:`StudyResult.ride` keeps the result.  Column
+names: ``{metric}.{corner}.v{speed}`` (generalized), ``quarter_car.{metric}.{corner}.v{speed}``,
+``a_w_max_mps2.v{speed}``, ``tyre_load_rel_max.v{speed}`` (worst corner),
+``static_tyre_load_N.{corner}``; speeds in m/s (:func:`gqcar.ride.study.speed_tag`).
+Without ``road`` nothing of this is computed and the car needs no geometry.
 """
 
 from __future__ import annotations
@@ -69,6 +86,7 @@ import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -84,6 +102,9 @@ from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar, modes_of
+
+if TYPE_CHECKING:
+    from gqcar.ride.metrics import RideResult, RoadSpec
 
 __all__ = [
     "CHUNK",
@@ -435,7 +456,10 @@ class StudyResult:
         wheel_hop_reduced_hz: (N,) from the reduced model's poles, NaN when not reduced
             (``reduced_note`` says why) or when the reduced model keeps no wheel-hop pair.
         poles: (N, n) full-order poles of G (rad/s).
-        timings_s: wall-clock seconds per phase (``"kernel"``, ``"features"``, ``"reduce"``).
+        timings_s: wall-clock seconds per phase (``"kernel"``, ``"features"``, ``"reduce"``,
+            ``"ride"``).
+        ride: the ride metrics of every variant (:class:`gqcar.ride.RideResult`, RMS only)
+            when the study was run with a road, else None (module docstring).
     """
 
     labels: list[str]
@@ -458,9 +482,24 @@ class StudyResult:
     timings_s: dict[str, float] = field(default_factory=dict)
     reduced_note: str = ""
     """Why ``wheel_hop_reduced_hz`` is empty (``""`` when it was computed)."""
+    ride: RideResult | None = None
 
     def __len__(self) -> int:
         return len(self.labels)
+
+    def ride_columns(self) -> dict[str, np.ndarray]:
+        """The ride columns (name -> (N,) values; module docstring); ``{}`` without a road."""
+        if self.ride is None:
+            return {}
+        from gqcar.ride.study import ride_columns
+
+        cols = {
+            f"static_tyre_load_N.{c}": self.ride.static_tyre_load_N[:, i]
+            for i, c in enumerate(CORNERS)
+        }
+        cols.update(ride_columns(self.ride, "generalized"))
+        cols.update(ride_columns(self.ride, "quarter_car"))
+        return cols
 
     def columns(self) -> list[str]:
         cols = ["variant", *self.values]
@@ -472,11 +511,13 @@ class StudyResult:
             "steady_state_m_per_m",
             "wheel_hop_hz",
             "wheel_hop_reduced_hz",
+            *self.ride_columns(),
         ]
 
     def rows(self) -> list[dict]:
         """One dict per variant with the :meth:`columns` as keys."""
         out = []
+        ride = self.ride_columns()
         for v in range(len(self)):
             row: dict = {"variant": self.labels[v]}
             for key, vals in self.values.items():
@@ -489,6 +530,8 @@ class StudyResult:
             row["steady_state_m_per_m"] = float(self.dc_gain[v])
             row["wheel_hop_hz"] = float(self.wheel_hop_hz[v])
             row["wheel_hop_reduced_hz"] = float(self.wheel_hop_reduced_hz[v])
+            for name, vals in ride.items():
+                row[name] = float(vals[v])
             out.append(row)
         return out
 
@@ -522,6 +565,7 @@ class StudyResult:
                 for k in range(self.resonance_hz.shape[1])
             )
             + f"{'OS %':>7}{'Ts s':>7}{'y_ss':>8}{'hop Hz':>8}{'hop_r Hz':>9}"
+            + "".join(f"{'a_w@' + f'{v:g}':>9}{'Fz@' + f'{v:g}':>8}" for v in self._ride_speeds())
         )
         lines = [
             f"G_{self.wheel}{self.wheel} study, {len(self)} variants "
@@ -530,6 +574,11 @@ class StudyResult:
             head,
         ]
         n = len(self) if max_rows is None else min(len(self), max_rows)
+        ride_worst = []
+        if self.ride is not None:
+            a = self.ride.rms["generalized"]["a_w_rms_mps2"].max(axis=2)
+            r = self.ride.relative_tyre_load("generalized").max(axis=2)
+            ride_worst = [(a[:, k], r[:, k]) for k in range(a.shape[1])]
         for v in range(n):
             s = f"{v:>4}  " + "".join(f"{vals[v]:>17.6g}" for vals in self.values.values())
             for k in range(self.resonance_hz.shape[1]):
@@ -539,12 +588,68 @@ class StudyResult:
                 f"{self.dc_gain[v]:>8.4f}{self.wheel_hop_hz[v]:>8.3f}"
                 f"{self.wheel_hop_reduced_hz[v]:>9.3f}"
             )
+            for a, r in ride_worst:
+                s += f"{a[v]:>9.4f}{r[v]:>8.3f}"
             lines.append(s)
         if n < len(self):
             lines.append(f"... {len(self) - n} more variants (see the CSV)")
         if self.reduced_note:
             lines.append(f"hop_r: {self.reduced_note}")
+        if self.ride is not None:
+            rd = self.ride.road
+            lines.append(
+                f"a_w@v: W_k-weighted body acceleration RMS m/s^2, Fz@v: dynamic tyre load RMS / "
+                f"static, worst corner, generalized model, at v m/s on ISO 8608 class "
+                f"{rd.road_class} ({rd.coherence.value} tracks); every corner and the quarter "
+                "car in the CSV"
+            )
         return "\n".join(lines)
+
+    def _ride_speeds(self) -> list[float]:
+        return [] if self.ride is None else [float(v) for v in self.ride.speeds_mps]
+
+    def ride_summary(self) -> dict | None:
+        """``study.json``'s ``"ride"``: road, speeds, geometry, grid, units; None without a road."""
+        if self.ride is None:
+            return None
+        from gqcar.ride.study import RIDE_COLUMN_METRICS
+
+        r = self.ride
+        return {
+            "speeds_mps": r.speeds_mps.tolist(),
+            "road": {
+                "iso8608_class": r.road.road_class,
+                "gd_n0_m3": r.road.gd_n0_m3,
+                "n0_cycles_per_m": 0.1,
+                "waviness": r.road.waviness,
+                "coherence": r.road.coherence.value,
+                "band_cycles_per_m": list(r.road.band_cycles_per_m),
+            },
+            "geometry": {"wheelbase_m": r.geometry.wheelbase_m, "track_m": r.geometry.track_m},
+            "n_points": int(r.info.get("n_points", r.n_cycles_per_m.size)),
+            "weighting": "ISO 2631-1 W_k",
+            "models": ["generalized", "quarter_car"],
+            "metrics": list(RIDE_COLUMN_METRICS),
+            "column_names": {
+                "generalized": "{metric}.{corner}.v{speed_mps}",
+                "quarter_car": "quarter_car.{metric}.{corner}.v{speed_mps}",
+                "worst_corner": "[quarter_car.]a_w_max_mps2.v{speed_mps}, "
+                "[quarter_car.]tyre_load_rel_max.v{speed_mps}",
+                "static": "static_tyre_load_N.{corner}",
+            },
+            "units": {
+                "a_w_rms_mps2": "m/s^2",
+                "a_w_max_mps2": "m/s^2",
+                "tyre_load_rms_N": "N",
+                "tyre_load_rel": "1 (dynamic RMS / static tyre load)",
+                "tyre_load_rel_max": "1",
+                "travel_rms_m": "m",
+                "static_tyre_load_N": "N",
+            },
+            "quarter_car_sprung_mass_kg": {
+                c: r.sprung_mass_kg[:, i].tolist() for i, c in enumerate(CORNERS)
+            },
+        }
 
     def to_dict(self) -> dict:
         """JSON-ready summary: the :meth:`rows` (NaN as null), wheel, order, ``reduced_note``."""
@@ -562,6 +667,7 @@ class StudyResult:
             "reduced_note": self.reduced_note or None,
             "columns": self.columns(),
             "variants": rows,
+            "ride": self.ride_summary(),
         }
 
 
@@ -580,6 +686,9 @@ def run_study(
     t_s: np.ndarray | None = None,
     reduce: bool | str = "auto",
     n_peaks: int = N_PEAKS,
+    road: RoadSpec | None = None,
+    speeds_mps: Sequence[float] | float = (20.0,),
+    ride_points: int | None = None,
 ) -> StudyResult:
     """Compute every variant of a parametric study together (module docstring).
 
@@ -597,14 +706,27 @@ def run_study(
             :func:`default_time_grid`; ``t_s`` must start at 0).
         reduce: ``True``, ``False`` or ``"auto"`` (<= :data:`REDUCE_AUTO_MAX` variants);
             when it is not computed, ``StudyResult.reduced_note`` says why.
+        road: an ISO 8608 road (:class:`gqcar.ride.RoadSpec`): add the ride metrics of
+            every variant at ``speeds_mps`` (m/s) on a grid of ``ride_points`` spatial
+            frequencies (default :data:`gqcar.ride.metrics.DEFAULT_N_POINTS`); needs
+            ``car.geometry`` and a :class:`ModalModel` (module docstring).  ``progress``
+            then counts the variants whose ride metrics are done.
 
     Raises:
-        InputError: unknown key, bad value, bad wheel.
+        InputError: unknown key, bad value, bad wheel, a road without the car's geometry.
         ValueError: the model cannot give a proper state-space chain (fit without constraints).
     """
     if wheel not in CORNERS:
         raise InputError(f"--wheel {wheel!r}: expected one of {', '.join(CORNERS)}")
     i = corner_index(wheel)
+    if road is not None:
+        if car.geometry is None:
+            raise InputError(
+                "geometry: the car has no [geometry] table (wheelbase_m, track_m), needed for "
+                "the ride metrics of a study on a road"
+            )
+        if not isinstance(model, ModalModel):
+            raise ValueError("the ride metrics need the ModalModel (its receptance), not matrices")
     cars, labels, values = variant_cars(car, vary)
     freq_hz = default_frequency_grid() if freq_hz is None else np.asarray(freq_hz, float)
     t_s = default_time_grid() if t_s is None else np.asarray(t_s, float)
@@ -622,8 +744,9 @@ def run_study(
     else:
         note = "not computed (reduce=False)"
     timings: dict[str, float] = {}
-    # progress counts variants that are finished: after the kernel when there is no
-    # reduction, after each variant's reduction otherwise
+    # progress counts variants that are finished: after the last phase that runs
+    # (kernel, each variant's reduction, ride chunks)
+    last = "ride" if road is not None else ("reduce" if do_reduce else "kernel")
     if progress is not None:
         progress(0, N)
 
@@ -643,7 +766,7 @@ def run_study(
                 block = np.concatenate([block, np.repeat(block[-1:], chunk - n_real, axis=0)])
             res = _kernel(body_j, jnp.asarray(block), i, s, tj)
             outs.append([np.asarray(x)[:n_real] for x in res])
-            if progress is not None and not do_reduce:
+            if progress is not None and last == "kernel":
                 progress(start + n_real, N)
     H, y, dc, lam, score, A, b, c = (np.concatenate(parts) for parts in zip(*outs, strict=True))
     timings["kernel"] = time.perf_counter() - t0
@@ -669,7 +792,7 @@ def run_study(
                 ).frequency_hz
             except ValueError:
                 pass  # no wheel-hop pair in the reduced model: NaN
-            if progress is not None:
+            if progress is not None and last == "reduce":
                 progress(v + 1, N)
     timings["reduce"] = time.perf_counter() - t2
     missing = int(np.sum(np.isnan(hop_r))) if do_reduce else 0
@@ -678,6 +801,20 @@ def run_study(
             f"{missing} of {N} variants: the order-{order} reduced model has no wheel-hop pair "
             "or could not be reduced to that order (raise the order)"
         )
+    ride = None
+    if road is not None:
+        from gqcar.ride.study import ride_variants
+
+        t3 = time.perf_counter()
+        ride = ride_variants(
+            model,
+            cars,
+            speeds_mps,
+            road,
+            n_points=ride_points,
+            progress=progress if last == "ride" else None,
+        )
+        timings["ride"] = time.perf_counter() - t3
     timings["total"] = time.perf_counter() - t0
 
     return StudyResult(
@@ -700,4 +837,5 @@ def run_study(
         poles=lam,
         timings_s=timings,
         reduced_note=note,
+        ride=ride,
     )
