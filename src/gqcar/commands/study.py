@@ -1,7 +1,9 @@
 """``gqcar study``: a parametric study of G_ii (paper section 10.1, Figures 12-15).
 
     gqcar study MODEL.json CAR.toml --vary KEY=V1,V2,... [--vary KEY=...]
-                [--order 6] [--wheel FL] [--reduce] -o DIR
+                [--order 6] [--wheel FL] [--reduce]
+                [--road A..H [--speed 20[,V...]] [--coherence independent] [--points N]]
+                -o DIR
 
 KEY is a dotted key of the car TOML, e.g. suspension.stiffness_N_per_mm.front;
 values are absolute and unsigned (29.5 or "29.5 N/mm", in the key's unit),
@@ -14,6 +16,19 @@ unit-step response, overlaid; at most 12 variants drawn, evenly picked,
 baseline included) and prints the table.  The reduced model's wheel hop
 (hop_r) is computed for up to 256 variants, for all with --reduce.  Progress
 (variants finished) goes to stderr.
+
+With --road (an ISO 8608 class; the car TOML needs its [geometry] table) every
+variant also drives over the road at each --speed (m/s, default 20), the four
+wheels with the wheelbase delay and the --coherence model of the two tracks
+(independent, coherent, isotropic; default independent), and the table, CSV
+and JSON gain the ride columns per speed and corner, for the generalized model
+and the classic quarter car: W_k-weighted body acceleration RMS, dynamic tyre
+load RMS (N and / static load), suspension travel RMS (docs/formats.md); and
+DIR/study_ride.png plots comfort (worst-corner a_w) against road holding
+(worst-corner relative tyre load), one point per variant and speed, numbered
+as the table's # column (up to 12 numbered).  Without --road
+nothing of this is computed (it costs far more than the G_ii features), and
+--speed, --coherence and --points are refused.
 """
 
 from __future__ import annotations
@@ -52,6 +67,23 @@ def add_parser(subparsers) -> None:
         help="reduce every variant (default: only up to 256 variants; ~3 ms each)",
     )
     p.add_argument(
+        "--road",
+        default=None,
+        metavar="CLASS",
+        help="ISO 8608 road class A..H: add the ride metrics (needs [geometry] in CAR.toml)",
+    )
+    p.add_argument(
+        "--speed", default=None, help="with --road: speed(s) in m/s, comma separated (default 20)"
+    )
+    p.add_argument(
+        "--coherence",
+        default=None,
+        help="with --road: left-right coherence independent (default), coherent or isotropic",
+    )
+    p.add_argument(
+        "--points", type=int, default=None, help="with --road: frequency grid points (default 2001)"
+    )
+    p.add_argument(
         "-o", "--output", required=True, metavar="DIR", help="output folder (created if missing)"
     )
     p.set_defaults(run=run, method=None, proper="keep")
@@ -77,6 +109,33 @@ def _short_label(label: str) -> str:
     return label.replace("suspension.", "").replace("unsprung.", "").replace("test.", "test ")
 
 
+def _ride_settings(args, car):
+    """``(RoadSpec, speeds)`` from --road/--speed/--coherence/--points, or ``(None, None)``."""
+    extra = [f for f in ("speed", "coherence", "points") if getattr(args, f) is not None]
+    if args.road is None:
+        if extra:
+            raise InputError(
+                f"--{extra[0]}: only with --road CLASS (the ride metrics are computed on an "
+                "ISO 8608 road), e.g. --road C"
+            )
+        return None, None
+    from gqcar.commands.ride import parse_speeds
+    from gqcar.ride.metrics import RoadSpec
+    from gqcar.ride.road import Coherence, road_class
+
+    road_class(args.road)  # InputError for anything but A..H
+    coherence = Coherence.parse(args.coherence or "independent")
+    speeds = parse_speeds(args.speed or "20")
+    if args.points is not None and args.points < 3:
+        raise InputError(f"--points: must be an integer >= 3, got {args.points}")
+    if car.geometry is None:
+        raise InputError(
+            f"{args.car}: geometry: missing table [geometry] with wheelbase_m and track_m "
+            "(metres), needed by `gqcar study --road`"
+        )
+    return RoadSpec(str(args.road).strip().upper(), coherence), speeds
+
+
 def run(args) -> int:
     import numpy as np
 
@@ -85,6 +144,7 @@ def run(args) -> int:
     from gqcar.io.model_json import check_static_compliance
 
     car = read_car(args.car)  # first: it never needs the numerical code
+    road, speeds = _ride_settings(args, car)
     order, wheel, _ = settings(args, car)
     out = check_output_dir(args.output, "-o")
     model = read_model(args.model)
@@ -103,6 +163,9 @@ def run(args) -> int:
             wheel=wheel,
             progress=_progress(),
             reduce=True if args.reduce else "auto",
+            road=road,
+            speeds_mps=speeds,
+            ride_points=args.points,
         )
     except InputError:
         raise
@@ -131,15 +194,28 @@ def run(args) -> int:
         atomic_write_text(out / "study.json", json.dumps(result.to_dict(), indent=1) + "\n")
         written.append(out / "study.json")
         plot_variants(result.freq_hz, responses, result.t_s, steps, out / "study.png", title)
+        if result.ride is not None:
+            from gqcar.ride.study import plot_comfort_vs_road_holding
+
+            written.append(out / "study.png")
+            # the row number of study.csv / the table: full labels would cover the points
+            plot_comfort_vs_road_holding(
+                result.ride, [str(k) for k in range(n)], out / "study_ride.png"
+            )
+            written.append(out / "study_ride.png")
     except BaseException:
         for p in written:  # no partial set of outputs
             p.unlink(missing_ok=True)
         raise
     print(result.format_table())
     tm = result.timings_s
+    ride_time = f", ride {tm['ride']:.2f} s" if "ride" in tm else ""
+    files = [out / "study.csv", out / "study.json", out / "study.png"]
+    if result.ride is not None:
+        files.append(out / "study_ride.png")
     print(
         f"{n} variants in {tm['total']:.2f} s (batched kernel {tm['kernel']:.2f} s, "
-        f"reductions {tm['reduce']:.2f} s); wrote {out / 'study.csv'}, {out / 'study.json'} "
-        f"and {out / 'study.png'}"
+        f"reductions {tm['reduce']:.2f} s{ride_time}); wrote "
+        f"{', '.join(str(f) for f in files[:-1])} and {files[-1]}"
     )
     return 0
