@@ -149,9 +149,10 @@ def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
     nm_rows = {}
     with expfit.numerics():
         cost_jit = jax.jit(cost)
-        problems = [build_problem([(t, Y)], 3) for Y in draws[1:]]
+        # the model of expfit.fit(t, Y, 3): ideal step with a static term (eq. 1)
+        problems = [build_problem([(t, Y)], 3, static_term=True) for Y in draws[1:]]
         x0s = [
-            from_physical(jnp.asarray(s), jnp.asarray(w), p.omega_max)
+            from_physical(jnp.asarray(s), jnp.asarray(w), p.omega_max, p.sigma_max * p.omega_max)
             for p, (s, w) in zip(problems, starts[1:], strict=True)
         ]
         float(cost_jit(x0s[0], problems[0]))  # compile
@@ -184,7 +185,10 @@ def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
                 nit.append(int(res.nit))
                 hit_cap.append(not res.success)
                 ratio.append(float(res.fun) / lm_scaled)
-                s, w = (np.asarray(a) for a in to_physical(jnp.asarray(res.x), p.omega_max))
+                s, w = (
+                    np.asarray(a)
+                    for a in to_physical(jnp.asarray(res.x), p.omega_max, p.sigma_max * p.omega_max)
+                )
                 o_ = np.argsort(w)
                 ref = np.concatenate([f.sigma, f.omega])
                 err.append(float(np.max(np.abs(np.concatenate([s[o_], w[o_]]) - ref) / ref)))
@@ -202,15 +206,14 @@ def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
             )
         # LM solver alone (the jitted while loop, no validation / covariance /
         # statistics), the like-for-like counterpart of the Nelder-Mead rows.
-        from expfit.fit import _solve
-        from expfit.solver import LevenbergMarquardt
+        from expfit.fixed_order import solve
 
-        lm_opts = LevenbergMarquardt()
-        _solve(x0s[0], problems[0], lm_opts).x.block_until_ready()
+        lm_opts = expfit.LevenbergMarquardt()
+        solve(x0s[0], problems[0], lm_opts).x.block_until_ready()
         solve_times = []
         for pr, x0 in zip(problems, x0s, strict=True):
             t0 = time.perf_counter()
-            _solve(x0, pr, lm_opts).x.block_until_ready()
+            solve(x0, pr, lm_opts).x.block_until_ready()
             solve_times.append(time.perf_counter() - t0)
         solve_med = float(np.median(solve_times))
         for r in nm_rows.values():
@@ -270,10 +273,10 @@ def scaling_case(m: int, n: int, j: int, repeats: int, seed: int = 1) -> dict:
     if found < j:
         # What expfit.fit does itself without initial=: pad with starts spread
         # over the band (reported in the table).
-        from expfit.fit import _complete_start
+        from expfit.fixed_order import complete_start
 
         omega_max = np.pi / float(t[1] - t[0])
-        *start, _ = _complete_start(start[0], start[1], j, omega_max)
+        *start, _ = complete_start(start[0], start[1], j, omega_max)
         start = tuple(start)
     t0 = time.perf_counter()
     expfit.fit(t, draws[0], j, initial=start)

@@ -19,6 +19,9 @@ def _assert_same(a: FitResult, b: FitResult):
         "r2",
         "initial_sigma",
         "initial_omega",
+        "residues",
+        "static",
+        "covariance_full",
     ):
         x, y = getattr(a, name), getattr(b, name)
         assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
@@ -34,6 +37,7 @@ def _assert_same(a: FitResult, b: FitResult):
         "constraints",
         "warnings",
         "info",
+        "flags",
     ):
         assert getattr(a, name) == getattr(b, name), name
 
@@ -91,3 +95,31 @@ def test_warning_poor_fit():
     t, Y = synth(seed=13)
     f = expfit.fit(t, Y, 1)
     assert any("poor fit" in w for w in f.warnings), f.warnings
+
+
+def test_json_round_trip_with_measured_inputs_and_flags():
+    t, Y = synth(seed=11)
+    u = 1.0 - np.exp(-t / 0.03)
+    f = expfit.fit(t, Y[:4], 1, inputs=u)  # one pair for three modes: a poor fit
+    assert expfit.FitFlag.POOR_FIT in f.flags and f.admissible  # poor fit is not disqualifying
+    g = FitResult.from_json(f.to_json())
+    _assert_same(f, g)
+    assert g.inputs[0].tobytes() == u.tobytes()
+    np.testing.assert_allclose(g.fitted[0], f.fitted[0], rtol=0, atol=1e-12 * np.max(np.abs(Y)))
+    assert g.status is expfit.SolverStatus[f.solver["status"]]
+
+
+def test_format_1_files_are_read():
+    t, Y = synth(seed=12)
+    f = expfit.fit(t, Y, 3)
+    d = f.to_dict()
+    old = {
+        k: d[k] for k in d if k not in ("residues", "static", "inputs", "covariance_full", "flags")
+    }
+    old["format"] = "expfit.FitResult/1"
+    old["solver"] = dict(d["solver"], status=int(f.status))  # format 1 wrote the integer code
+    g = FitResult.from_dict(old)
+    assert g.status is f.status and g.converged
+    np.testing.assert_allclose(g.residues, f.residues, rtol=1e-12)
+    np.testing.assert_allclose(g.static, f.static, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(g.evaluate(t), Y, rtol=0, atol=1e-9 * np.max(np.abs(Y)))

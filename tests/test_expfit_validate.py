@@ -31,7 +31,7 @@ def test_non_finite_time():
 def test_time_not_increasing():
     t, Y = _data()
     t[7] = t[6]
-    with pytest.raises(ValueError, match="not strictly increasing at sample 7"):
+    with pytest.raises(ValueError, match=r"strictly increasing: t\[7\]"):
         expfit.fit(t, Y, 3)
 
 
@@ -56,11 +56,11 @@ def test_order_too_large_for_record():
         expfit.fit(t, Y, 5)
 
 
-@pytest.mark.parametrize("row, what", [(0.0, "all zero"), (3.0, "constant")])
+@pytest.mark.parametrize("row, what", [(0.0, "all zero"), (3.0, "every sample equals 3.0")])
 def test_zero_or_constant_channel(row, what):
     t, Y = _data()
     Y[1] = row
-    with pytest.raises(ValueError, match=f"channel 1 .* is {what}"):
+    with pytest.raises(ValueError, match=f"channel 1 is constant.*{what}"):
         expfit.fit(t, Y, 3)
 
 
@@ -68,8 +68,8 @@ def test_zero_or_constant_channel(row, what):
     "t_shape, y_shape, match",
     [
         ((76, 1), (4, 76), "1-D"),
-        ((76,), (4, 75), r"shape \(channels, 76\)"),
-        ((76,), (2, 4, 76), r"shape \(channels, 76\)"),
+        ((76,), (4, 75), r"shapes inconsistent.*\(m, 76\)"),
+        ((76,), (2, 4, 76), "Y must be 2-D"),
     ],
 )
 def test_wrong_shapes(t_shape, y_shape, match):

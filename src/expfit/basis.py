@@ -1,92 +1,145 @@
-"""The shared-pole basis of eq. (1)-(2) and the physical constraints on R.
+"""The shared-pole basis: responses of first-order systems to the input, and constraints.
 
-Every channel is ``x_c(t) = R_c @ q(t)`` with
+Model (one block = one input history u(t), shared by its channels c):
 
-    q(t) = [1, e^{-s_1 t} sin w_1 t, e^{-s_1 t} cos w_1 t, ..., e^{-s_j t} sin w_j t,
-            e^{-s_j t} cos w_j t]                                          (eq. 2)
+    y_c(t) = sum_k Re(c_ck g_k(t)) + d_c u(t),
 
-Linear constraints on each coefficient row, ``C(s, w) @ R_c = 0``, are imposed
-*inside* the projection by a basis ``N`` of the null space of ``C``: the
-coefficients become ``R_c = N theta_c`` with ``theta_c`` free, and the
-least-squares problem is solved for ``theta`` on the reduced basis ``q^T N``.
+where g_k is the response of 1/(s - p_k), p_k = -sigma_k + i omega_k, to u, with
+g_k(0) = 0.  For a unit step u = 1 it is g_k(t) = (e^{p_k t} - 1) / p_k, and the
+model spans the step basis of eq. (1)-(2) of the paper (constant, e^{-s t} sin,
+e^{-s t} cos): with ``d`` it is exactly eq. (1), without it eq. (1) with
+x(0) = 0.  For a measured input u is taken linear between samples (first-order
+hold), for which the response is exact:
 
-* zero initial displacement, x(0) = 0: ``R_c0 + sum_k R_c,2k = 0``;
-* zero initial velocity, x'(0) = 0: ``sum_k (w_k R_c,2k-1 - s_k R_c,2k) = 0``.
+    g[n+1] = e^{p h} g[n] + a0 u[n] + a1 u[n+1],     h = t[n+1] - t[n],
+    a0 = h (phi1(p h) - phi2(p h)),   a1 = h phi2(p h),
+    phi1(z) = (e^z - 1) / z,   phi2(z) = (e^z - 1 - z) / z^2,
 
-A step force cannot move a mass instantly, so both hold for a
-force-to-displacement response; without them H(s) = s X(s) of the fit has a
-feedthrough and the chain of eq. (12)-(25) becomes improper.
+(variation of constants over one step with u(t) = u[n] (1 - s/h) + u[n+1] s/h).
+phi1 and phi2 are evaluated without cancellation: by their Taylor series for
+|z| < 1/2 and from a cancellation-free complex expm1 otherwise.  The
+recursion is an affine map per step; it is evaluated by
+``jax.lax.associative_scan`` (log-depth, differentiable), once per block and
+evaluation, for every channel of the block.
 
-All functions are pure ``jax.numpy`` and differentiable in ``(sigma, omega)``.
+Real basis columns per block: ``[Re g_1, Im g_1, ..., Re g_j, Im g_j, (u)]``;
+the linear coefficients ``[a_1, b_1, ..., a_j, b_j, (d)]`` give
+``c_k = a_k - i b_k`` (and the residue r_k = c_k / 2 of
+H(s) = sum_k [r_k/(s - p_k) + conj(r_k)/(s - conj p_k)] + d).
+
+Constraint: zero initial velocity, sum_k Re(c_k) = sum_k a_k = 0 (H - d has
+relative degree two; for a step x'(0+) = 0).  It is imposed inside the
+projection by an orthonormal basis N of the null space of the constraint
+row: the coefficients become ``N theta`` with ``theta`` free.
+
+All JAX functions are pure and differentiable in (sigma, omega).
 """
 
 from __future__ import annotations
 
+import math
+
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import Array
 
-
-def n_basis(n_pairs: int) -> int:
-    """Number of basis functions 2j + 1 (constant plus a sine and a cosine per pair)."""
-    return 2 * n_pairs + 1
+_SERIES_RADIUS = 0.5
+_SERIES_TERMS = 18  # remainder < 0.5^18 / 19! ~ 3e-23 relative to 1/2
 
 
-def design_matrix(t: Array, sigma: Array, omega: Array) -> Array:
-    """Basis q(t) of eq. (2), one row per sample: shape (n, 2j + 1).
+def n_basis(n_pairs: int, static_term: bool = False) -> int:
+    """Number of real basis columns: 2j (Re, Im per pair) plus one for the static term."""
+    return 2 * n_pairs + int(static_term)
+
+
+def _expm1_complex(z: Array) -> Array:
+    """e^z - 1 for complex z, accurate also when e^z is close to 1."""
+    x, y = jnp.real(z), jnp.imag(z)
+    half = jnp.sin(0.5 * y)
+    re = jnp.expm1(x) * jnp.cos(y) - 2.0 * half * half
+    im = jnp.exp(x) * jnp.sin(y)
+    return re + 1j * im
+
+
+def phi_functions(z: Array) -> tuple[Array, Array]:
+    """(phi1(z), phi2(z)) = ((e^z - 1)/z, (e^z - 1 - z)/z^2), elementwise, no cancellation."""
+    small = jnp.abs(z) < _SERIES_RADIUS
+    zs = jnp.where(small, z, 0.0)
+    zl = jnp.where(small, 1.0, z)  # keeps the unused branch (and its gradient) finite
+    # Horner: phi1 = sum z^k/(k+1)!, phi2 = sum z^k/(k+2)!
+    p1 = jnp.zeros_like(zs)
+    p2 = jnp.zeros_like(zs)
+    for k in range(_SERIES_TERMS - 1, -1, -1):
+        p1 = p1 * zs + 1.0 / math.factorial(k + 1)
+        p2 = p2 * zs + 1.0 / math.factorial(k + 2)
+    em1 = _expm1_complex(zl)
+    l1 = em1 / zl
+    l2 = (em1 - zl) / (zl * zl)
+    return jnp.where(small, p1, l1), jnp.where(small, p2, l2)
+
+
+def step_response(tau: Array, poles: Array) -> Array:
+    """g_k(t) = (e^{p_k t} - 1)/p_k = t phi1(p_k t) for a unit step: (n, j) complex."""
+    z = tau[:, None] * poles[None, :]
+    return tau[:, None] * phi_functions(z)[0]
+
+
+def foh_response(tau: Array, u: Array, poles: Array) -> Array:
+    """Exact response of 1/(s - p_k) to the first-order hold of ``u``, g(0) = 0: (n, j).
+
+    ``tau`` (n,) need not be uniform; a zero step (padding) keeps g constant.
+    """
+    h = jnp.diff(tau)[:, None]  # (n-1, 1)
+    z = h * poles[None, :]
+    phi1, phi2 = phi_functions(z)
+    E = jnp.exp(z)
+    b = h * (phi1 - phi2) * u[:-1, None] + h * phi2 * u[1:, None]  # (n-1, j)
+
+    def combine(first, second):
+        e1, b1 = first
+        e2, b2 = second
+        return e2 * e1, e2 * b1 + b2
+
+    _, g = jax.lax.associative_scan(combine, (E, b), axis=0)
+    return jnp.concatenate([jnp.zeros((1, poles.shape[0]), g.dtype), g], axis=0)
+
+
+def design_matrix(
+    tau: Array, u: Array, sigma: Array, omega: Array, *, ideal_step: bool, static_term: bool
+) -> Array:
+    """Real basis of one block, one row per sample: (n, 2j [+1]).
 
     Args:
-        t: (n,) times.
-        sigma: (j,) decay rates (same time unit as ``t``).
-        omega: (j,) angular frequencies.
+        tau: (n,) times; sigma, omega: (j,) in the same time unit.
+        u: (n,) input (ignored, taken as 1, when ``ideal_step``).
     """
-    decay = jnp.exp(-jnp.outer(t, sigma))  # (n, j)
-    phase = jnp.outer(t, omega)
-    sines = decay * jnp.sin(phase)
-    cosines = decay * jnp.cos(phase)
-    pairs = jnp.stack([sines, cosines], axis=-1).reshape(t.shape[0], -1)  # sin, cos interleaved
-    return jnp.concatenate([jnp.ones((t.shape[0], 1), t.dtype), pairs], axis=1)
+    poles = -sigma + 1j * omega
+    g = step_response(tau, poles) if ideal_step else foh_response(tau, u, poles)
+    cols = jnp.stack([jnp.real(g), jnp.imag(g)], axis=-1).reshape(tau.shape[0], -1)
+    if static_term:
+        uu = jnp.ones_like(tau) if ideal_step else u
+        cols = jnp.concatenate([cols, uu[:, None]], axis=1)
+    return cols
 
 
-def constraint_matrix(
-    sigma: Array, omega: Array, zero_displacement: bool, zero_velocity: bool
-) -> Array | None:
-    """Rows ``c`` with ``c @ R_c = 0`` for the selected initial conditions, shape (r, 2j+1)."""
-    j = sigma.shape[0]
-    rows = []
-    if zero_displacement:  # q(0) = [1, 0, 1, 0, 1, ...]
-        rows.append(jnp.concatenate([jnp.ones(1), jnp.tile(jnp.array([0.0, 1.0]), j)]))
-    if zero_velocity:  # q'(0) = [0, w1, -s1, w2, -s2, ...]
-        pairs = jnp.stack([omega, -sigma], axis=-1).reshape(-1)
-        rows.append(jnp.concatenate([jnp.zeros(1), pairs]))
-    return jnp.stack(rows) if rows else None
+def constraint_matrix(n_pairs: int, static_term: bool, zero_velocity: bool) -> np.ndarray | None:
+    """Rows ``C`` with ``C @ beta = 0`` on the coefficients ``[a_1, b_1, ..., (d)]``."""
+    if not zero_velocity:
+        return None
+    row = np.zeros(n_basis(n_pairs, static_term))
+    row[0 : 2 * n_pairs : 2] = 1.0  # sum_k Re(c_k) = sum_k a_k
+    return row[None, :]
 
 
-def null_space_basis(constraints: Array | None, size: int) -> Array:
-    """Orthonormal basis of ``{r : constraints @ r = 0}``: shape (size, size - rank).
+def null_space_basis(constraints: np.ndarray | None, size: int) -> np.ndarray:
+    """Orthonormal basis of ``{beta : constraints @ beta = 0}``: (size, size - rank).
 
-    Built from explicit Householder reflections of the (at most two)
-    Gram-Schmidt-orthonormalised constraint rows, so that it is smooth in the
-    constraint coefficients almost everywhere and traceable by JAX (a
-    complete-mode QR has no JVP rule).  The projection, hence the residual,
-    depends only on the span of the basis, so the sign choices inside the
-    reflections do not affect the objective or its derivatives.
+    The constraint rows do not depend on the poles, so this is a constant of
+    the problem (computed once, by a complete SVD).
     """
     if constraints is None:
-        return jnp.eye(size)
-    basis = jnp.eye(size)
-    directions = []
-    for row in constraints:  # modified Gram-Schmidt over <= 2 rows
-        v = row
-        for d in directions:
-            v = v - jnp.dot(d, v) * d
-        directions.append(v / jnp.linalg.norm(v))
-    # Reflect each direction onto a coordinate axis, then drop those axes.
-    for k, d in enumerate(directions):
-        d = basis.T @ d  # coordinates in the current basis
-        d = d.at[:k].set(0.0)
-        e = jnp.zeros(size).at[k].set(1.0)
-        sign = jnp.where(d[k] >= 0, 1.0, -1.0)
-        w = d + sign * e
-        w = w / jnp.linalg.norm(w)
-        basis = basis - 2.0 * jnp.outer(basis @ w, w)
-    return basis[:, len(directions) :]
+        return np.eye(size)
+    _, s, vt = np.linalg.svd(np.atleast_2d(constraints), full_matrices=True)
+    rank = int(np.count_nonzero(s > 1e-12 * s[0]))
+    return np.ascontiguousarray(vt[rank:].T)

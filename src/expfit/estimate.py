@@ -60,18 +60,16 @@ subspace.
 Prewhitening (``whiten=True``, default): white measurement noise on ``x``
 becomes MA(1) noise on the increments, with covariance ``tridiag(-1, 2, -1)``
 along each delay vector.  Its singular values are then far from flat and the
-Gavish-Donoho threshold keeps many noise directions (observed: rank 10-18
-instead of 6 for 3 pairs).  Both ``X`` and ``X'`` are therefore multiplied on
-the left by ``L^-1`` (``L L^T = tridiag(-1, 2, -1)``).  This is a similarity
-transform of the shift operator, ``L^-1 X' = (L^-1 A L) L^-1 X``, so noise-free
+Gavish-Donoho threshold keeps many noise directions.  Both ``X`` and ``X'``
+are therefore multiplied on the left by ``L^-1`` (``L L^T = tridiag(-1, 2, -1)``).
+This is a similarity transform of the shift operator, ``L^-1 X' = (L^-1 A L) L^-1 X``, so noise-free
 eigenvalues are unchanged, while the noise becomes white and the SVD weights
 modes by displacement rather than by increment (``L^-1`` is a discrete
-integration).  In tests this both fixed the rank and cut pole errors about
-tenfold at 1% noise.
+integration).
 
 Total least squares (``tls=True``, default): noise in ``X`` biases the
-least-squares operator towards over-damping (observed: ``sigma`` 40% too large
-on a long, oversampled, noisy record).  Before the reduced operator is formed,
+least-squares operator towards over-damping, most on long, oversampled, noisy
+records.  Before the reduced operator is formed,
 ``X`` and ``X'`` are projected onto the leading ``r`` right singular vectors
 of ``[X; X']`` (TLS-DMD, Hemati, Rowley, Deem & Cattafesta 2017); noise-free
 data already lie in that subspace, so exact eigenvalues are unchanged.
@@ -85,10 +83,10 @@ Default number of delays: ``d = max(4 n_pairs, min((n - 1) // 2, 400))`` where
 Hankel matrix per channel (best noise averaging), at least twice the
 ``2 n_pairs`` poles asked for (head-room for modes the caller did not ask for
 and for the Gavish-Donoho median to sit in the noise), capped so that the
-``O(C d^2)`` factorisation stays cheap (``C = m (n - d)`` snapshots; about 5 s
-for ``m = 16``, ``n = 5000``).  A record sampled much faster than its modes
-needs a delay window ``d T`` of at least half the slowest period; when the
-result shows otherwise a warning suggests decimating (``Y[:, ::q]``, exact for
+``O(C d^2)`` factorisation stays cheap (``C = m (n - d)`` snapshots).  A
+record sampled much faster than its modes needs a delay window ``d T`` of at
+least half the slowest period; when the result shows otherwise a warning
+suggests decimating (``Y[:, ::q]``, exact for
 this model) or larger ``delays``.
 
 Selection by displacement energy
@@ -110,6 +108,11 @@ Blocks with different steps are estimated per step and the candidate sets
 merged (poles from different steps within ``merge_tol`` relative distance in
 ``s`` are averaged) before the selection.
 
+Measured inputs: :func:`expfit.fit` with ``inputs=`` still starts from this
+estimate on the responses as they are (the input is ignored): once the
+input has settled, a response is a sum of damped sinusoids plus a constant,
+which is what the estimate assumes; the fit then uses the input exactly.
+
 Samples needed: every block needs ``n >= delays + 2 n_pairs + 1`` samples
 (so each channel alone contributes ``2 n_pairs`` snapshots); with the default
 delays this is ``n >= 6 n_pairs + 1`` at the very least.
@@ -127,13 +130,17 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
+from expfit.stepbasis import step_basis
+from expfit.validate import validate_block
+
 __all__ = ["Candidates", "InitialEstimate", "initial_estimate"]
 
 FloatArray = NDArray[np.float64]
 
 #: Relative singular-value floor: below this the data are noise-free round-off.
 RANK_FLOOR = 1e-10
-#: Relative tolerance on the sampling step (uniformity and grouping of blocks).
+#: Relative tolerance on the sampling step (grouping of blocks; uniformity is
+#: checked by :func:`expfit.validate.validate_block` with the same value).
 STEP_RTOL = 1e-6
 #: Upper bound on the default number of delays (cost is O(C d^2)).
 MAX_DEFAULT_DELAYS = 400
@@ -224,72 +231,15 @@ class _GroupResult:
 # --------------------------------------------------------------------------- #
 
 
-def _first_nonfinite(a: np.ndarray) -> tuple[tuple[int, ...], str]:
-    idx = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
-    v = a[idx]
-    return idx, ("nan" if np.isnan(v) else "inf" if v > 0 else "-inf")
-
-
-def _as_float(a: ArrayLike, name: str, label: str) -> np.ndarray:
-    try:
-        arr = np.asarray(a, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{label}{name} must be a real numeric array ({exc})") from None
-    return arr
-
-
 def _validate_block(t_in: ArrayLike, y_in: ArrayLike, label: str) -> _Block:
-    t = _as_float(t_in, "t", label)
-    y = _as_float(y_in, "Y", label)
-    if t.ndim != 1:
-        raise ValueError(f"{label}t must be 1-D of shape (n,), got shape {t.shape}")
-    n = t.shape[0]
-    if y.ndim == 1:
-        y = y[None, :]  # a single channel
-    if y.ndim != 2:
-        raise ValueError(f"{label}Y must be 2-D of shape (m, n), got shape {y.shape}")
-    if y.shape[1] != n:
-        hint = " (did you pass Y transposed?)" if y.shape[0] == n else ""
-        raise ValueError(
-            f"{label}shapes inconsistent: t has shape ({n},) so Y must have shape (m, {n}), "
-            f"got {y.shape}{hint}"
-        )
-    if n < 3:
-        raise ValueError(f"{label}need at least 3 samples to form increments, got {n}")
-    if y.shape[0] < 1:
-        raise ValueError(f"{label}Y has no channels (shape {y.shape})")
-    if not np.all(np.isfinite(t)):
-        (i,), what = _first_nonfinite(t)
-        raise ValueError(f"{label}t[{i}] is {what}")
-    if not np.all(np.isfinite(y)):
-        (c, i), what = _first_nonfinite(y)
-        raise ValueError(f"{label}Y[{c}, {i}] is {what}")
-    dt = np.diff(t)
-    bad = np.flatnonzero(dt <= 0)
-    if bad.size:
-        k = int(bad[0])
-        raise ValueError(
-            f"{label}t must be strictly increasing: t[{k + 1}] = {t[k + 1]!r} <= t[{k}] = {t[k]!r}"
-        )
-    step = float((t[-1] - t[0]) / (n - 1))
-    dev = np.abs(dt - step)
-    k = int(np.argmax(dev))
-    if dev[k] > STEP_RTOL * step:
-        raise ValueError(
-            f"{label}t is not uniformly sampled: t[{k + 1}] - t[{k}] = {dt[k]!r} differs from "
-            f"the mean step T = {step!r} by more than {STEP_RTOL:g} * T; resample first or "
-            f"pass the uniform pieces as separate blocks"
-        )
-    scale = np.max(np.abs(y), axis=1)
-    const = np.ptp(y, axis=1) <= 16 * np.finfo(np.float64).eps * scale
-    if np.any(const):
-        c = int(np.flatnonzero(const)[0])
-        kind = " (all zero)" if scale[c] == 0 else f" (every sample equals {y[c, 0]!r})"
-        raise ValueError(
-            f"{label}channel {c} is constant{kind}: it carries no information on the poles; "
-            f"drop it before estimating"
-        )
-    return _Block(t=t, y=y, step=step, label=label)
+    t, y = validate_block(
+        t_in,
+        y_in,
+        label,
+        uniform=True,
+        uniform_hint="resample first or pass the uniform pieces as separate blocks",
+    )
+    return _Block(t=t, y=y, step=float((t[-1] - t[0]) / (t.shape[0] - 1)), label=label)
 
 
 def _parse_blocks(t: object, y: object) -> list[_Block]:
@@ -565,11 +515,7 @@ def displacement_energy(
         # Local time: same span per pair (it only rescales the pair), no underflow.
         tau = t - t[0]
         step = float(tau[-1] / (tau.shape[0] - 1))
-        env = np.exp(-np.outer(tau, sigma))
-        q = np.empty((tau.shape[0], 1 + 2 * p))
-        q[:, 0] = 1.0
-        q[:, 1::2] = env * np.sin(np.outer(tau, omega))
-        q[:, 2::2] = env * np.cos(np.outer(tau, omega))
+        q = step_basis(tau, sigma, omega).T
         # Unit columns: lstsq's cutoff is relative, and fast modes have tiny columns.
         norms = np.linalg.norm(q, axis=0)
         norms[norms == 0] = 1.0

@@ -4,10 +4,12 @@ Criterion, in this order:
 
 1. Fit every order j = 1 .. ``max_pairs`` (each from its own Appendix B
    estimate); stop early when the estimate finds fewer than j pairs.
-2. An order is *admissible* when its fit converged and raised none of the
-   doubts that mean "more pairs than the data support": a rank-deficient
-   Jacobian, a parameter at a bound, a pair with a standard error above half
-   its value, or two coinciding pairs.
+2. An order is *admissible* when its fit carries no disqualifying
+   :class:`~expfit.FitFlag` (``FitResult.admissible``): not converged, a
+   rank-deficient Jacobian, a parameter at a bound, a decay rate beyond what
+   the sampling resolves, a pair with a standard error above half its value,
+   or two coinciding pairs -- the doubts that mean "more pairs than the data
+   support".  The decision reads the flags, never the warning texts.
 3. Among admissible orders choose the smallest Bayesian information criterion
 
        BIC(j) = n ln(RSS_j / n) + k_j ln n,
@@ -38,17 +40,22 @@ import dataclasses
 
 import numpy as np
 
+from expfit.estimate import initial_estimate
+from expfit.fixed_order import fit_blocks
+from expfit.result import FitResult
+from expfit.status import FitFlag
+
 EXACT_RTOL = 1e-24
 """RSS below this fraction of the data energy is an exact fit: higher orders are not tried."""
-DISQUALIFYING = ("rank-deficient", "bound", "poorly determined", "coincide", "did not converge")
 
 
-def _verdict(result) -> str:
-    bad = [w for w in result.warnings if any(key in w for key in DISQUALIFYING)]
-    if not bad:
-        return "admissible"
-    reason = bad[0].split(" (")[0].split(";")[0]
-    return "rejected: " + (reason if len(reason) <= 70 else reason[:67] + "...")
+def _disqualifying(result: FitResult) -> list[FitFlag]:
+    return sorted((f for f in result.flags if f.disqualifying), key=lambda f: f.value)
+
+
+def _verdict(result: FitResult) -> str:
+    bad = _disqualifying(result)
+    return "admissible" if not bad else "rejected: " + bad[0].summary
 
 
 def _greedy_start(blocks, previous):
@@ -59,8 +66,6 @@ def _greedy_start(blocks, previous):
     order j-1 fit no longer contains the strong modes, so the estimate can
     see the next one.
     """
-    from expfit.estimate import initial_estimate
-
     res_blocks = [(t, R) for (t, _), R in zip(blocks, previous.residuals, strict=True)]
     try:
         est = initial_estimate(
@@ -86,15 +91,12 @@ def _persisting(poles_a: np.ndarray, poles_b: np.ndarray, rtol: float = 0.05) ->
     )
 
 
-def select_order(blocks, *, max_pairs: int = 8, **options):
+def select_order(blocks, *, max_pairs: int = 8, **options) -> FitResult:
     """Fit j = 1..max_pairs and return the BIC-best admissible fit (see module docstring)."""
-    from expfit.fit import fit_blocks
-
     if not isinstance(max_pairs, int) or max_pairs < 1:
         raise ValueError(f"max_pairs must be a positive integer, got {max_pairs!r}")
     longest = min(t.size for t, _ in blocks)
     max_pairs = min(max_pairs, (longest - 2) // 2)
-    from expfit.estimate import initial_estimate
 
     results, rows = [], []
     energy = sum(float(np.sum(Y**2)) for _, Y in blocks)
@@ -123,6 +125,7 @@ def select_order(blocks, *, max_pairs: int = 8, **options):
                     verdict=f"rejected: {err}",
                     chosen=False,
                     persistent=0,
+                    flags=[],
                 )
             )
             break
@@ -142,19 +145,22 @@ def select_order(blocks, *, max_pairs: int = 8, **options):
                 chosen=False,
                 persistent=0,
                 start=how,
+                flags=sorted(f.value for f in res.flags),
+                admissible=res.admissible,
             )
         )
         found = res.info.get("estimate_pairs_found", j)
         if found < j:  # only at j = 1: the estimate found no pair at all
             rows[-1]["verdict"] = f"rejected: the Appendix B estimate found only {found} pair(s)"
+            rows[-1]["admissible"] = False
         results.append(res)
         if rss <= EXACT_RTOL * energy:
             break  # nothing left to explain: higher orders fit round-off
-        if len(rows) >= 2 and all(r["verdict"] != "admissible" for r in rows[-2:]):
+        if len(rows) >= 2 and not any(r.get("admissible", False) for r in rows[-2:]):
             break  # two orders in a row not supported by the data: stop searching
     for a in range(len(results) - 1):
         rows[a]["persistent"] = _persisting(results[a].poles, results[a + 1].poles)
-    admissible = [i for i, r in enumerate(rows[: len(results)]) if r["verdict"] == "admissible"]
+    admissible = [i for i, r in enumerate(rows[: len(results)]) if r.get("admissible", False)]
     if admissible:
         best = min(admissible, key=lambda i: rows[i]["bic"])
         extra = []

@@ -5,11 +5,18 @@ the objective, its Jacobian and the solver can be jitted and vmapped over
 datasets of the same structure.
 
 Scaling (why the solver's tolerances mean the same for every unit system):
-the data are divided by their RMS value (``y_scale``) and time is measured in
-units of ``1 / omega_max`` where ``omega_max = pi / T`` is the Nyquist
-frequency of the coarsest grid.  The nonlinear parameters are then O(1) and
-the cost is relative, whether the responses are in metres per newton (1e-5)
-or in millimetres (1e1).
+the data are divided by their RMS value (``y_scale``), the inputs by theirs
+(``u_scale``, one for all blocks so that ties across blocks stay ties; 1 for
+the ideal step) and time is measured in units of ``1 / omega_max`` where
+``omega_max = pi / T`` is the Nyquist frequency of the coarsest grid.  The
+nonlinear parameters are then O(1) and the cost is relative, whether the
+responses are in metres per newton (1e-5) or in millimetres (1e1).
+
+Decay bound: ``sigma < sigma_max = SIGMA_BOUND * pi / T_min`` (finest grid).  A
+pair decaying faster than ``e^{-pi}`` per sample is not a mode the record
+resolves: it fits the first samples' noise or duplicates the static term (seen
+on a stiff frame: sigma = 1.9e20 1/s with an unbounded parametrisation).  The
+bound keeps such a pair finite; :mod:`expfit.diagnostics` flags it.
 
 Ties: channels in the same group share one coefficient row (reciprocity
 H_ij = H_ji, lateral symmetry).  On a single grid the least-squares problem of
@@ -24,7 +31,13 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import jax
+import jax.numpy as jnp
 import numpy as np
+
+from expfit.basis import constraint_matrix, n_basis, null_space_basis
+
+SIGMA_BOUND = 1.0
+"""sigma_max = SIGMA_BOUND * pi / T_min: at the bound a pair decays by e^-pi per sample."""
 
 
 @dataclass(frozen=True)
@@ -36,8 +49,11 @@ class Structure:
     n_blocks: int
     n_groups: int
     group_size: int
-    zero_displacement: bool
     zero_velocity: bool
+    static_term: bool
+    ideal_step: bool
+    block_sizes: tuple[int, ...] = ()
+    """Channels per block (channels are numbered consecutively over the blocks)."""
 
     @property
     def single_grid(self) -> bool:
@@ -45,12 +61,21 @@ class Structure:
 
     @property
     def n_constraints(self) -> int:
-        return int(self.zero_displacement) + int(self.zero_velocity)
+        return int(self.zero_velocity)
+
+    @property
+    def n_basis(self) -> int:
+        return n_basis(self.n_pairs, self.static_term)
 
     @property
     def n_free_per_row(self) -> int:
-        """Free linear coefficients per coefficient row: 2j + 1 minus the constraints."""
-        return 2 * self.n_pairs + 1 - self.n_constraints
+        """Free linear coefficients per coefficient row: 2j (+1) minus the constraints."""
+        return self.n_basis - self.n_constraints
+
+    def null_space(self) -> np.ndarray:
+        """Orthonormal basis N (p, p') of the constrained coefficients (a constant)."""
+        C = constraint_matrix(self.n_pairs, self.static_term, self.zero_velocity)
+        return null_space_basis(C, self.n_basis)
 
 
 @jax.tree_util.register_pytree_node_class
@@ -63,6 +88,8 @@ class Problem:
 
     ``data`` keys:
         tau: (B, n) scaled sample times per block (padded).
+        u: (B, n) scaled input per block (padded with its last value; ones for the ideal step).
+        N: (p, p') null-space basis of the constraints.
         mask: (B, n) 1 for a real sample, 0 for padding.
         y: (m, n) scaled data per channel (zero where padded).
         block: (m,) block (time grid) of each channel.
@@ -72,24 +99,52 @@ class Problem:
         slot: (m,) position of each channel inside its group.
         group_mean: (U, n) group means (single grid only).
         group_weight: (U,) sqrt of group sizes (single grid only).
-    ``omega_max`` and ``y_scale`` convert back to physical units.
+    ``omega_max``, ``y_scale`` and ``u_scale`` convert back to physical units;
+    ``sigma_max`` is the decay bound in scaled units.
     """
 
     data: dict
     structure: Structure
     omega_max: float
     y_scale: float
+    u_scale: float = 1.0
+    sigma_max: float = SIGMA_BOUND
 
-    # omega_max and y_scale are leaves, not static: they change with every
-    # dataset (y_scale is its RMS), and as static data each new dataset of the
-    # same shape would recompile the solver.
+    # The scales are leaves, not static: they change with every dataset
+    # (y_scale is its RMS), and as static data each new dataset of the same
+    # shape would recompile the solver.
     def tree_flatten(self):
-        return (self.data, self.omega_max, self.y_scale), self.structure
+        return (
+            self.data,
+            self.omega_max,
+            self.y_scale,
+            self.u_scale,
+            self.sigma_max,
+        ), self.structure
 
     @classmethod
     def tree_unflatten(cls, aux, children):
-        data, omega_max, y_scale = children
-        return cls(data, aux, omega_max, y_scale)
+        data, omega_max, y_scale, u_scale, sigma_max = children
+        return cls(data, aux, omega_max, y_scale, u_scale, sigma_max)
+
+    def replace_data(self, data: dict) -> Problem:
+        return Problem(
+            data, self.structure, self.omega_max, self.y_scale, self.u_scale, self.sigma_max
+        )
+
+    @property
+    def coefficient_scale(self) -> jax.Array:
+        """(p,) factors from scaled to physical linear coefficients [a, b, ..., (d)].
+
+        The scaled basis is g_s = (omega_max / u_scale) g and u_s = u / u_scale,
+        so a_phys = a_s y_scale omega_max / u_scale and d_phys = d_s y_scale / u_scale.
+        """
+        st = self.structure
+        modal = self.y_scale * self.omega_max / self.u_scale
+        parts = [jnp.full(2 * st.n_pairs, modal)]
+        if st.static_term:
+            parts.append(jnp.full(1, self.y_scale / self.u_scale))
+        return jnp.concatenate(parts)
 
     @property
     def n_samples(self) -> int:
@@ -109,7 +164,7 @@ class Problem:
             data["group_mean"] = _group_means(
                 y, np.asarray(self.data["group"]), self.structure.n_groups
             )
-        return Problem(data, self.structure, self.omega_max, self.y_scale)
+        return self.replace_data(data)
 
 
 def _group_means(y: np.ndarray, group: np.ndarray, n_groups: int) -> np.ndarray:
@@ -123,28 +178,47 @@ def build_problem(
     n_pairs: int,
     *,
     tie_groups: Sequence[Sequence[int]] = (),
-    zero_displacement: bool = False,
     zero_velocity: bool = False,
+    static_term: bool = False,
+    inputs: Sequence[np.ndarray] | None = None,
     y_scale: float | None = None,
+    u_scale: float | None = None,
 ) -> Problem:
     """Assemble a :class:`Problem` from validated blocks ``[(t_b, Y_b), ...]``.
 
     Channels are numbered consecutively over the blocks.  ``tie_groups`` lists
     sets of channel numbers that share a coefficient row; every other channel
-    is its own group.
+    is its own group.  ``inputs``: None (ideal unit step on every block) or one
+    validated (n_b,) input per block.
     """
     n_max = max(t.size for t, _ in blocks)
-    dts = [float(t[1] - t[0]) for t, _ in blocks]
+    dts = [float((t[-1] - t[0]) / (t.size - 1)) for t, _ in blocks]
+    dt_min = min(float(np.min(np.diff(t))) for t, _ in blocks)
     omega_max = float(np.pi / max(dts))
+    sigma_max = SIGMA_BOUND * float(np.pi / dt_min) / omega_max
 
     n_blocks = len(blocks)
+    ideal = inputs is None
+    if u_scale is None:
+        if ideal:
+            u_scale = 1.0
+        else:
+            u_all = np.concatenate([np.asarray(u, float) for u in inputs])
+            u_scale = float(np.sqrt(np.mean(u_all**2)))
+            if not np.isfinite(u_scale) or u_scale == 0.0:
+                raise ValueError("all inputs are zero: nothing drives the model")
     tau = np.zeros((n_blocks, n_max))
+    uu = np.ones((n_blocks, n_max))
     mask = np.zeros((n_blocks, n_max))
     ys, block_of = [], []
     for b, (t, Y) in enumerate(blocks):
         tau[b, : t.size] = t * omega_max
-        # Padding times continue the grid so the basis stays bounded there.
+        # Padding times repeat the last time: zero steps keep the response constant there.
         tau[b, t.size :] = tau[b, t.size - 1] if t.size else 0.0
+        if not ideal:
+            ub = np.asarray(inputs[b], float) / u_scale
+            uu[b, : t.size] = ub
+            uu[b, t.size :] = ub[-1]
         mask[b, : t.size] = 1.0
         Yp = np.zeros((Y.shape[0], n_max))
         Yp[:, : t.size] = Y
@@ -191,11 +265,15 @@ def build_problem(
         n_blocks=n_blocks,
         n_groups=n_groups,
         group_size=group_size,
-        zero_displacement=bool(zero_displacement),
         zero_velocity=bool(zero_velocity),
+        static_term=bool(static_term),
+        ideal_step=bool(ideal),
+        block_sizes=tuple(int(Y.shape[0]) for _, Y in blocks),
     )
     data = {
         "tau": tau,
+        "u": uu,
+        "N": structure.null_space(),
         "mask": mask,
         "y": y,
         "block": np.asarray(block_of, dtype=int),
@@ -207,4 +285,4 @@ def build_problem(
     if structure.single_grid:
         data["group_mean"] = _group_means(y, group, n_groups)
         data["group_weight"] = np.sqrt(np.bincount(group, minlength=n_groups).astype(float))
-    return Problem(data, structure, omega_max, float(y_scale))
+    return Problem(data, structure, omega_max, float(y_scale), float(u_scale), sigma_max)

@@ -7,10 +7,12 @@ alone.  It is computed from a thin QR factorisation of the basis (never the
 normal equations, whose condition number is the square of the basis'), as
 ``r = y - Q1 (Q1^T y)``, and JAX differentiates straight through the QR.
 
-Parametrisation: ``sigma = omega_max * exp(u)`` and
+Parametrisation: ``sigma = sigma_max * sigmoid(u)`` and
 ``omega = omega_max * sigmoid(v)`` with ``omega_max = pi / T``, so that every
-real ``(u, v)`` satisfies sigma > 0 and 0 < omega < pi / T (eq. 1-5 require
-both: a frequency above Nyquist is aliased and not identifiable).
+real ``(u, v)`` satisfies 0 < sigma < sigma_max and 0 < omega < pi / T (eq.
+1-5 require both: a frequency above Nyquist is aliased and not identifiable,
+and a decay faster than the sampling resolves is not a mode; see
+:mod:`expfit.problem`).  For sigma << sigma_max this is ``sigma_max * e^u``.
 """
 
 from __future__ import annotations
@@ -19,20 +21,36 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-from expfit.basis import constraint_matrix, design_matrix, n_basis, null_space_basis
+from expfit.basis import design_matrix
 from expfit.problem import Problem
 
 
-def to_physical(params: Array, omega_max: float) -> tuple[Array, Array]:
-    """Unconstrained parameter vector ``[u_1..u_j, v_1..v_j]`` -> (sigma, omega) in 1/s, rad/s."""
+def _logit(r):
+    return jnp.log(r) - jnp.log1p(-r)
+
+
+def to_physical(params: Array, omega_max: float, sigma_max: float) -> tuple[Array, Array]:
+    """Unconstrained ``[u_1..u_j, v_1..v_j]`` -> (sigma, omega) (units of the bounds)."""
     u, v = jnp.split(params, 2)
-    return omega_max * jnp.exp(u), omega_max * jax.nn.sigmoid(v)
+    return sigma_max * jax.nn.sigmoid(u), omega_max * jax.nn.sigmoid(v)
 
 
-def from_physical(sigma: Array, omega: Array, omega_max: float) -> Array:
-    """Inverse of :func:`to_physical`; requires sigma > 0 and 0 < omega < omega_max."""
-    ratio = omega / omega_max
-    return jnp.concatenate([jnp.log(sigma / omega_max), jnp.log(ratio) - jnp.log1p(-ratio)])
+def from_physical(sigma: Array, omega: Array, omega_max: float, sigma_max: float) -> Array:
+    """Inverse of :func:`to_physical`; requires 0 < sigma < sigma_max, 0 < omega < omega_max."""
+    return jnp.concatenate([_logit(sigma / sigma_max), _logit(omega / omega_max)])
+
+
+def block_basis(problem: Problem, sigma_s: Array, omega_s: Array) -> Array:
+    """Unconstrained basis per block, (B, n, p), zero at padded samples (scaled units)."""
+    st = problem.structure
+
+    def one(tau, u):
+        return design_matrix(
+            tau, u, sigma_s, omega_s, ideal_step=st.ideal_step, static_term=st.static_term
+        )
+
+    Phi = jax.vmap(one)(problem.data["tau"], problem.data["u"])
+    return Phi * problem.data["mask"][:, :, None]
 
 
 def reduced_basis(problem: Problem, sigma_s: Array, omega_s: Array) -> tuple[Array, Array]:
@@ -40,12 +58,8 @@ def reduced_basis(problem: Problem, sigma_s: Array, omega_s: Array) -> tuple[Arr
 
     ``sigma_s``/``omega_s`` are in scaled time units (divided by omega_max).
     """
-    st = problem.structure
-    C = constraint_matrix(sigma_s, omega_s, st.zero_displacement, st.zero_velocity)
-    N = null_space_basis(C, n_basis(st.n_pairs))
-    Phi = jax.vmap(design_matrix, in_axes=(0, None, None))(problem.data["tau"], sigma_s, omega_s)
-    Phi = Phi * problem.data["mask"][:, :, None]
-    return Phi @ N, N
+    N = problem.data["N"]
+    return block_basis(problem, sigma_s, omega_s) @ N, N
 
 
 def _solve(problem: Problem, sigma_s: Array, omega_s: Array) -> tuple[Array, Array, Array]:
@@ -79,7 +93,7 @@ def _solve(problem: Problem, sigma_s: Array, omega_s: Array) -> tuple[Array, Arr
 
 def residual(params: Array, problem: Problem) -> Array:
     """Projected residual, flattened (m * n,), scaled units. Padded samples contribute 0."""
-    sigma, omega = to_physical(params, 1.0)
+    sigma, omega = to_physical(params, 1.0, problem.sigma_max)
     r, _, _ = _solve(problem, sigma, omega)
     return r.reshape(-1)
 
@@ -90,22 +104,54 @@ def cost(params: Array, problem: Problem) -> Array:
     return 0.5 * jnp.dot(r, r)
 
 
-def physical_residual(sigma: Array, omega: Array, problem: Problem) -> Array:
-    """Projected residual in the data's units as a function of physical sigma and omega.
-
-    Its Jacobian gives the Gauss-Newton covariance of (sigma, omega): for the
-    exact variable-projection Jacobian, J^T J equals the Schur complement of
-    the full (nonlinear + linear) normal matrix, i.e. the marginal information
-    on the nonlinear parameters.
-    """
-    r, _, _ = _solve(problem, sigma / problem.omega_max, omega / problem.omega_max)
-    return r.reshape(-1) * problem.y_scale
-
-
 def coefficients(params: Array, problem: Problem) -> Array:
-    """Coefficient rows R (m, 2j+1) in the data's units for physical time."""
-    sigma, omega = to_physical(params, 1.0)
+    """Linear coefficients [a_1, b_1, ..., a_j, b_j, (d)] per channel (m, p), physical units.
+
+    ``c_k = a_k - i b_k`` multiplies g_k (module :mod:`expfit.basis`).
+    """
+    sigma, omega = to_physical(params, 1.0, problem.sigma_max)
     _, theta, N = _solve(problem, sigma, omega)
-    R_groups = theta @ N.T  # (U, p) in the scaled-time basis
-    # The basis functions are the same in scaled and physical time (exp(-s' tau) = exp(-s t)).
-    return R_groups[problem.data["group"]] * problem.y_scale
+    beta = theta @ N.T  # (U, p) scaled
+    return beta[problem.data["group"]] * problem.coefficient_scale
+
+
+def at_solution(x: Array, problem: Problem) -> dict:
+    """Everything the diagnostics need at the solver's solution (one traced computation).
+
+    Returns physical ``sigma``, ``omega`` (solver order), ``beta`` (m, p) physical
+    linear coefficients, ``fitted`` (m, n) in data units, ``theta`` (U, p')
+    scaled free coefficients, ``basis`` (B, n, p') = y_scale * Phi N (the
+    Jacobian of the data-unit model w.r.t. theta) and ``A`` (m, n, 2j) = the
+    Jacobian of the data-unit model w.r.t. physical ``[sigma, omega]`` at fixed
+    theta (the nonlinear columns of the full Jacobian).
+    """
+    st = problem.structure
+    om = problem.omega_max
+    sigma_s, omega_s = to_physical(x, 1.0, problem.sigma_max)
+    _, theta, N = _solve(problem, sigma_s, omega_s)
+    sw = jnp.concatenate([sigma_s, omega_s]) * om
+
+    def basis_physical(p):
+        s, w = jnp.split(p, 2)
+        return reduced_basis(problem, s / om, w / om)[0] * problem.y_scale
+
+    Bb = basis_physical(sw)
+    dB = jax.jacfwd(basis_physical)(sw)  # (B, n, p', 2j)
+    group = problem.data["group"]
+    fitted, A = [], []
+    start = 0
+    for b, size in enumerate(st.block_sizes):
+        th = theta[group[start : start + size]]  # (m_b, p')
+        fitted.append(th @ Bb[b].T)
+        A.append(jnp.einsum("npk,mp->mnk", dB[b], th))
+        start += size
+    beta = (theta @ N.T)[group] * problem.coefficient_scale
+    return dict(
+        sigma=sw[: st.n_pairs],
+        omega=sw[st.n_pairs :],
+        beta=beta,
+        fitted=jnp.concatenate(fitted, axis=0),
+        theta=theta,
+        basis=Bb,
+        A=jnp.concatenate(A, axis=0),
+    )

@@ -30,12 +30,19 @@ import numpy as np
 import optax
 
 from expfit._numerics import in_numerics
-from expfit.fit import finish
-from expfit.problem import Problem, build_problem
+from expfit.fixed_order import finish, make_problem
+from expfit.problem import Problem
 from expfit.projection import cost, from_physical, to_physical
 from expfit.result import FitResult
-from expfit.solver import CONVERGED, SolverReport
-from expfit.validate import as_blocks, check_blocks
+from expfit.solver import SolverReport
+from expfit.status import CONVERGED_CODES, SolverStatus
+from expfit.validate import as_blocks, check_inputs, validate_block
+
+_FTOL, _GTOL, _CAP = (
+    int(SolverStatus.FTOL),
+    int(SolverStatus.GTOL),
+    int(SolverStatus.MAX_ITERATIONS),
+)
 
 
 @dataclass(frozen=True)
@@ -67,7 +74,7 @@ class _Carry(NamedTuple):
     state: optax.OptState
     step: jax.Array
     done: jax.Array
-    status: jax.Array  # solver status codes of expfit.solver: 1 ftol, 3 gtol, 5 cap
+    status: jax.Array  # SolverStatus codes: FTOL, GTOL, MAX_ITERATIONS (0 while running)
 
 
 def _run(x0: jax.Array, problem: Problem, settings: GradientRefit):
@@ -107,7 +114,7 @@ def _run(x0: jax.Array, problem: Problem, settings: GradientRefit):
         x = jnp.where(keep, c.x, x)
         state = jax.tree.map(lambda a, b: jnp.where(keep, a, b), c.state, state)
         capped = step >= settings.max_steps
-        status = jnp.select([small_grad, stalled, capped], [3, 1, 5], default=0)
+        status = jnp.select([small_grad, stalled, capped], [_GTOL, _FTOL, _CAP], default=0)
         status = jnp.where(c.done, c.status, status)
         return _Carry(x, state, step, c.done | (status > 0), status)
 
@@ -127,9 +134,7 @@ def _refit_many(x0, problem, y, group_mean, settings):
         data = dict(problem.data, y=y_i)
         if gm_i is not None:
             data["group_mean"] = gm_i
-        return _run(
-            x0_i, Problem(data, problem.structure, problem.omega_max, problem.y_scale), settings
-        )
+        return _run(x0_i, problem.replace_data(data), settings)
 
     return jax.lax.map(lambda a: one(*a), (x0, y, group_mean), batch_size=BATCH_LANES)
 
@@ -138,29 +143,38 @@ BATCH_LANES = 8
 """Datasets advanced together (vmapped) inside the sequential lax.map over the batch."""
 
 
-def _problem_like(previous: FitResult, blocks) -> Problem:
+def _problem_like(previous: FitResult, blocks, inputs) -> Problem:
     c = previous.constraints
-    return build_problem(
+    return make_problem(
         blocks,
         previous.n_pairs,
-        tie_groups=c.get("tie_groups", ()),
-        zero_displacement=c["zero_initial_displacement"],
-        zero_velocity=c["zero_initial_velocity"],
+        inputs=inputs,
+        static_term=c.get("static_term", not c.get("zero_initial_displacement", False)),
+        zero_initial_velocity=c["zero_initial_velocity"],
+        tie_groups=tuple(tuple(g) for g in c.get("tie_groups", ())),
     )
 
 
 @in_numerics
-def refit(previous: FitResult, t, Y, *, settings: GradientRefit = GradientRefit()) -> FitResult:
-    """Refit ``previous``'s model (order, constraints, ties) to new data ``(t, Y)``.
+def refit(
+    previous: FitResult,
+    t,
+    Y,
+    *,
+    inputs=None,
+    settings: GradientRefit = GradientRefit(),
+) -> FitResult:
+    """Refit ``previous``'s model (order, static term, constraints, ties) to new data ``(t, Y)``.
 
-    Starts from ``previous.sigma, previous.omega`` and takes optax steps on
-    the projected objective; returns a full :class:`FitResult` (statistics
-    and warnings as for :func:`expfit.fit`; ``solver["method"]`` names the
+    ``inputs`` as for :func:`expfit.fit` (None: the ideal step).  Starts from
+    ``previous.sigma, previous.omega`` and takes optax steps on the projected
+    objective; returns a full :class:`FitResult` (statistics, covariance and
+    flags as for :func:`expfit.fit`; ``solver["method"]`` names the
     optimizer, ``iterations`` counts its steps).
     """
-    blocks = as_blocks(t, Y)
-    check_blocks(blocks, uniform=False)
-    problem = _problem_like(previous, blocks)
+    blocks = as_blocks(t, Y, uniform=False)
+    inputs = check_inputs(blocks, inputs)
+    problem = _problem_like(previous, blocks, inputs)
     if problem.structure.n_channels != previous.n_channels:
         raise ValueError(
             f"new data have {problem.structure.n_channels} channels, the previous fit "
@@ -179,13 +193,22 @@ def refit(previous: FitResult, t, Y, *, settings: GradientRefit = GradientRefit(
     )
     name = type(settings.optimizer).__name__ if settings.optimizer is not None else "lbfgs"
     return finish(
-        problem, report, previous.sigma, previous.omega, blocks, [], method=f"optax ({name})"
+        problem,
+        report,
+        previous.sigma,
+        previous.omega,
+        blocks,
+        inputs,
+        (),
+        method=f"optax ({name})",
     )
 
 
 def _start(previous: FitResult, problem: Problem) -> jax.Array:
     omega = np.minimum(previous.omega, 0.999 * problem.omega_max)
-    return from_physical(jnp.asarray(previous.sigma), jnp.asarray(omega), problem.omega_max)
+    sigma_max = problem.sigma_max * problem.omega_max
+    sigma = np.minimum(previous.sigma, 0.999 * sigma_max)
+    return from_physical(jnp.asarray(sigma), jnp.asarray(omega), problem.omega_max, sigma_max)
 
 
 @dataclass(frozen=True)
@@ -201,10 +224,16 @@ class BatchRefit:
 
 @in_numerics
 def refit_batch(
-    previous: FitResult, t, Ys, *, settings: GradientRefit = GradientRefit()
+    previous: FitResult,
+    t,
+    Ys,
+    *,
+    inputs=None,
+    settings: GradientRefit = GradientRefit(),
 ) -> BatchRefit:
     """Refit ``previous``'s model to each dataset ``Ys[d]`` (D, m, n) on one grid ``t``.
 
+    ``inputs``: None (ideal step) or one (n,) input shared by every dataset.
     One jitted ``jax.vmap`` over the datasets: every dataset starts from the
     previous fit and runs its own optimizer (steps are counted per dataset).
     """
@@ -212,7 +241,7 @@ def refit_batch(
     if Ys.ndim != 3:
         raise ValueError(f"Ys must have shape (datasets, channels, samples), got {Ys.shape}")
     t = np.asarray(t, dtype=float)
-    check_blocks([(t, Ys[0])], uniform=False)
+    t, _ = validate_block(t, Ys[0], uniform=False)
     bad = np.argwhere(~np.isfinite(Ys))
     if bad.size:
         raise ValueError(f"Ys[{', '.join(map(str, bad[0]))}] is not finite")
@@ -220,13 +249,16 @@ def refit_batch(
         raise ValueError(
             f"Ys has {Ys.shape[1]} channels per dataset, the previous fit {previous.n_channels}"
         )
-    problem = _problem_like(previous, [(t, Ys[0])])
+    inputs = check_inputs([(t, Ys[0])], inputs)
+    problem = _problem_like(previous, [(t, Ys[0])], inputs)
     scaled = [problem.with_data(Y) for Y in Ys]
     y = jnp.stack([p.data["y"] for p in scaled])
     gm = jnp.stack([p.data["group_mean"] for p in scaled])
     x0 = jnp.broadcast_to(_start(previous, problem), (Ys.shape[0], 2 * previous.n_pairs))
     x, steps, status, _, c1 = _refit_many(x0, problem, y, gm, settings)
-    sigma, omega = jax.vmap(lambda v: to_physical(v, problem.omega_max))(x)
+    sigma, omega = jax.vmap(
+        lambda v: to_physical(v, problem.omega_max, problem.sigma_max * problem.omega_max)
+    )(x)
     sigma, omega = np.asarray(sigma), np.asarray(omega)
     order = np.argsort(omega, axis=1)
     return BatchRefit(
@@ -234,5 +266,5 @@ def refit_batch(
         omega=np.take_along_axis(omega, order, 1),
         cost=np.asarray(c1) * problem.y_scale**2,
         steps=np.asarray(steps),
-        converged=np.isin(np.asarray(status), CONVERGED),
+        converged=np.isin(np.asarray(status), CONVERGED_CODES),
     )

@@ -10,47 +10,61 @@ from pathlib import Path
 
 import numpy as np
 
-from expfit.basis import n_basis
+from expfit.status import FitFlag, SolverStatus
+from expfit.stepbasis import residues_from_step_coefficients, step_basis
 
-FORMAT = "expfit.FitResult/1"
-
-
-def basis_numpy(t: np.ndarray, sigma: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    """Basis of eq. (2) in numpy, shape (2j+1, n)."""
-    t = np.asarray(t, dtype=float)
-    decay = np.exp(-np.outer(sigma, t))
-    phase = np.outer(omega, t)
-    q = np.empty((n_basis(np.size(sigma)), t.size))
-    q[0] = 1.0
-    q[1::2] = decay * np.sin(phase)
-    q[2::2] = decay * np.cos(phase)
-    return q
+FORMAT = "expfit.FitResult/2"
+"""JSON format written; ``expfit.FitResult/1`` (step model only) is still read."""
+_FORMATS_READ = ("expfit.FitResult/1", FORMAT)
 
 
 @dataclass(frozen=True, eq=False)
 class FitResult:
-    """A shared-pole damped-exponential fit (eq. 1-5).
+    """A shared-pole fit (eq. 1-5), to an ideal step or to measured inputs.
+
+    Model per channel c (block b with input u_b; u = 1 for the ideal step)::
+
+        y_c(t) = sum_k Re(2 r_ck g_k(t)) + d_c u_b(t),
+
+    g_k the response of 1/(s - p_k), p_k = -sigma_k + i omega_k, to u_b
+    (first-order hold, g_k(0) = 0), so that the transfer function of channel c is
+    ``H_c(s) = sum_k [r_ck/(s - p_k) + conj(r_ck)/(s - conj p_k)] + d_c``.
 
     Parameters are ordered by increasing ``omega``.  ``coefficients[c]`` is the
-    row R_c of eq. (2): ``[R_c0, R_c1 (sin 1), R_c2 (cos 1), ...]``.
+    row R_c of eq. (2), ``[R_c0, R_c1 (sin 1), R_c2 (cos 1), ...]``, of the
+    response of H_c to a *unit* step (for ``inputs=None`` this is the fitted
+    curve itself): ``R_0 = d - sum_k Re(w_k)``, ``R_sin,k = -Im(w_k)``,
+    ``R_cos,k = Re(w_k)`` with ``w_k = 2 r_k / p_k``.
     Standard errors are Gauss-Newton (linearised) ones scaled by the residual
     variance ``noise_std**2``: meaningful when the residual is noise, a lower
     bound when it is model error.
 
     Attributes (shapes: j pairs, m channels, B blocks):
         sigma, omega: (j,) decay rates (1/s) and angular frequencies (rad/s).
-        coefficients: (m, 2j+1) in the data's units.
+        residues: (m, j) complex r_ck (data units per input unit, times 1/s).
+        static: (m,) static terms d_c (zeros without ``static_term``).
+        coefficients: (m, 2j+1) unit-step coefficients (see above).
         covariance: (2j, 2j) of ``[sigma_1..sigma_j, omega_1..omega_j]``.
+        covariance_full: joint covariance of all parameters, in the order of
+            :attr:`parameter_labels`: ``sigma_1..sigma_j, omega_1..omega_j``,
+            then per channel c ``Re r_c1, Im r_c1, ..., Re r_cj, Im r_cj``
+            and ``d_c`` when ``constraints["static_term"]``; None above
+            :data:`expfit.diagnostics.FULL_COVARIANCE_MAX` parameters.
         sigma_se, omega_se, frequency_hz_se, damping_ratio_se: (j,) standard errors.
         times, data: per block (n_b,) and (m_b, n_b) (what was fitted).
+        inputs: per block the input u_b (n_b,) in its own units, or None (ideal unit step).
         nrmse: (m,) RMS residual / range of the channel.  r2: (m,) coefficient of determination.
         cost: 0.5 * sum of squared residuals (data units).  noise_std: residual RMS per dof.
-        solver: iterations, n_residual, n_jacobian, status, message, initial_cost, method.
-        constraints: zero_initial_displacement, zero_initial_velocity, tie_groups.
+        solver: iterations, n_residual, n_jacobian, status (a :class:`SolverStatus`
+            name), message, initial_cost, method.
+        constraints: zero_initial_displacement (holds, by construction, without a
+            static term), zero_initial_velocity, static_term, tie_groups.
         initial_sigma, initial_omega: the starting point (the Appendix B estimate by default).
         order_selection: the candidate-order table when ``n_pairs="auto"`` (else empty).
-        warnings: doubts about the fit (parameter at a bound, rank-deficient Jacobian,
-            poor fit, not converged, poorly determined parameters).
+        flags: frozenset of :class:`FitFlag`; ``admissible`` is False when one
+            of them is disqualifying.
+        warnings: the texts made from the flags (with their numbers) and the
+            initial estimate's notes.
     """
 
     sigma: np.ndarray
@@ -72,6 +86,18 @@ class FitResult:
     order_selection: tuple[dict, ...] = ()
     warnings: tuple[str, ...] = ()
     info: dict = field(default_factory=dict)
+    residues: np.ndarray | None = None
+    static: np.ndarray | None = None
+    inputs: tuple[np.ndarray, ...] | None = None
+    covariance_full: np.ndarray | None = None
+    flags: frozenset[FitFlag] = frozenset()
+    fitted_curves: tuple[np.ndarray, ...] | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.residues is None or self.static is None:
+            r, d = residues_from_step_coefficients(self.poles, self.coefficients)
+            object.__setattr__(self, "residues", r)
+            object.__setattr__(self, "static", d)
 
     # ----------------------------------------------------------------- derived
     @property
@@ -131,24 +157,63 @@ class FitResult:
         return -self.sigma + 1j * self.omega
 
     @property
-    def converged(self) -> bool:
-        return int(self.solver.get("status", 0)) in (1, 2, 3, 4)
+    def status(self) -> SolverStatus:
+        return SolverStatus.parse(self.solver.get("status", "RUNNING"))
 
-    def evaluate(self, t: np.ndarray) -> np.ndarray:
-        """Fitted curves of every channel at any times ``t``: shape (m, len(t))."""
-        return self.coefficients @ basis_numpy(t, self.sigma, self.omega)
+    @property
+    def converged(self) -> bool:
+        return self.status.converged
+
+    @property
+    def admissible(self) -> bool:
+        """No disqualifying flag (the criterion of ``n_pairs="auto"``)."""
+        return not any(f.disqualifying for f in self.flags)
+
+    @property
+    def parameter_labels(self) -> tuple[str, ...]:
+        """Names of the rows of :attr:`covariance_full`, e.g. ``"re_r[3,1]"`` (channel, pair)."""
+        j = self.n_pairs
+        names = [f"sigma[{k}]" for k in range(j)] + [f"omega[{k}]" for k in range(j)]
+        for c in range(self.n_channels):
+            for k in range(j):
+                names += [f"re_r[{c},{k}]", f"im_r[{c},{k}]"]
+            if self.constraints.get("static_term", False):
+                names.append(f"d[{c}]")
+        return tuple(names)
+
+    def step_response(self, t: np.ndarray) -> np.ndarray:
+        """Response of every channel's H_c to a unit step at t = 0: shape (m, len(t))."""
+        return self.coefficients @ step_basis(t, self.sigma, self.omega)
+
+    def evaluate(self, t: np.ndarray, inputs: np.ndarray | None = None) -> np.ndarray:
+        """Model curves of every channel at times ``t``: shape (m, len(t)).
+
+        ``inputs=None``: the unit-step response (for a fit to the ideal step,
+        the fitted curves at any times); else the response to ``inputs`` (n,)
+        sampled on ``t`` (first-order hold, zero state at ``t[0]``).
+        """
+        if inputs is None:
+            return self.step_response(t)
+        from expfit.evaluation import input_response
+
+        return input_response(self, np.asarray(t, float), np.asarray(inputs, float))
 
     @property
     def fitted(self) -> tuple[np.ndarray, ...]:
         """Fitted curves on each block's grid (channels of that block only)."""
+        if self.fitted_curves is not None:
+            return self.fitted_curves
         out, start = [], 0
-        for t, Y in zip(self.times, self.data, strict=True):
-            out.append(
-                self.coefficients[start : start + Y.shape[0]]
-                @ basis_numpy(t, self.sigma, self.omega)
-            )
+        for b, (t, Y) in enumerate(zip(self.times, self.data, strict=True)):
+            rows = slice(start, start + Y.shape[0])
+            if self.inputs is None:
+                out.append(self.coefficients[rows] @ step_basis(t, self.sigma, self.omega))
+            else:
+                out.append(self.evaluate(t, self.inputs[b])[rows])
             start += Y.shape[0]
-        return tuple(out)
+        fitted = tuple(out)
+        object.__setattr__(self, "fitted_curves", fitted)
+        return fitted
 
     @property
     def residuals(self) -> tuple[np.ndarray, ...]:
@@ -179,6 +244,19 @@ class FitResult:
             f"{s.get('n_residual')} residual + {s.get('n_jacobian')} Jacobian evaluations, "
             f"cost {self.cost:.6g}; {s.get('message')}"
         )
+        if self.constraints.get("static_term", False):
+            lines.append(
+                f"  static term d: max |d| {np.max(np.abs(self.static)):.4g} "
+                f"(data units per input unit)"
+            )
+        if self.inputs is not None:
+            lines.append(f"  inputs: measured, {len(self.inputs)} block(s) (first-order hold)")
+        if self.flags:
+            lines.append(
+                "  flags: "
+                + ", ".join(sorted(f.value for f in self.flags))
+                + ("" if self.admissible else " (inadmissible)")
+            )
         lines += order_selection_lines(self.order_selection)
         for w in self.warnings:
             lines.append(f"  WARNING: {w}")
@@ -193,10 +271,20 @@ class FitResult:
         out: dict = {"format": FORMAT}
         for f in fields(self):
             v = getattr(self, f.name)
-            if isinstance(v, np.ndarray):
+            if f.name == "fitted_curves":
+                continue  # recomputed from the model
+            if f.name == "residues":
+                v = {"real": v.real.tolist(), "imag": v.imag.tolist()}
+            elif f.name == "flags":
+                v = sorted(flag.value for flag in v)
+            elif f.name == "inputs":
+                v = None if v is None else [np.asarray(a).tolist() for a in v]
+            elif isinstance(v, np.ndarray):
                 v = v.tolist()
             elif f.name in ("times", "data"):
                 v = [np.asarray(a).tolist() for a in v]
+            elif f.name == "order_selection":
+                v = [{k: _jsonable(x) for k, x in row.items()} for row in v]
             elif isinstance(v, tuple):
                 v = list(v)
             out[f.name] = v
@@ -204,12 +292,14 @@ class FitResult:
 
     @classmethod
     def from_dict(cls, d: dict) -> FitResult:
-        if d.get("format") != FORMAT:
-            raise ValueError(
-                f"not an expfit result (format {d.get('format')!r}, expected {FORMAT!r})"
-            )
+        fmt = d.get("format")
+        if fmt not in _FORMATS_READ:
+            raise ValueError(f"not an expfit result (format {fmt!r}, expected {FORMAT!r})")
         kw = {}
+        j = len(d.get("sigma", ()))
         for f in fields(cls):
+            if f.name == "fitted_curves":
+                continue
             if f.name not in d:
                 if f.default is not MISSING or f.default_factory is not MISSING:
                     continue
@@ -224,19 +314,34 @@ class FitResult:
                 "r2",
                 "initial_sigma",
                 "initial_omega",
+                "static",
             ):
                 v = np.asarray(v, dtype=float)
                 if f.name == "coefficients":
-                    v = v.reshape(-1, 2 * len(d["sigma"]) + 1)
+                    v = v.reshape(-1, 2 * j + 1)
                 if f.name == "covariance":
-                    v = v.reshape(2 * len(d["sigma"]), 2 * len(d["sigma"]))
+                    v = v.reshape(2 * j, 2 * j)
+            elif f.name == "covariance_full":
+                v = None if v is None else np.asarray(v, dtype=float)
+            elif f.name == "residues":
+                re = np.asarray(v["real"], dtype=float).reshape(-1, j)
+                v = re + 1j * np.asarray(v["imag"], dtype=float).reshape(-1, j)
+            elif f.name == "inputs":
+                v = None if v is None else tuple(np.asarray(a, dtype=float) for a in v)
+            elif f.name == "flags":
+                v = frozenset(FitFlag(x) for x in v)
             elif f.name in ("times", "data"):
                 v = tuple(np.asarray(a, dtype=float) for a in v)
                 if f.name == "data":
                     v = tuple(a.reshape(-1, len(t)) for a, t in zip(v, d["times"], strict=True))
             elif f.name in ("order_selection", "warnings"):
                 v = tuple(v)
+            elif f.name == "solver" and fmt == "expfit.FitResult/1":
+                v = dict(v, status=SolverStatus.parse(v.get("status", 0)).name)
             kw[f.name] = v
+        if fmt == "expfit.FitResult/1":
+            c = kw["constraints"]
+            kw["constraints"] = dict(c, static_term=not c.get("zero_initial_displacement", False))
         return cls(**kw)
 
     def to_json(self, **kwargs) -> str:
@@ -253,6 +358,14 @@ class FitResult:
     @classmethod
     def load(cls, path: str | os.PathLike) -> FitResult:
         return cls.from_json(Path(path).read_text())
+
+
+def _jsonable(x):
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, list | tuple):
+        return [_jsonable(a) for a in x]
+    return x
 
 
 def order_selection_lines(rows) -> list[str]:

@@ -13,13 +13,9 @@ J (More 1978), the gain-ratio test and Nielsen's (1999) update of lam.
 Tolerances are relative (the objective is built on scaled data, see
 :mod:`expfit.problem`), so they mean the same for every unit system.
 
-Stopping (``status``):
-    1  relative cost reduction below ``ftol``
-    2  relative step below ``xtol``
-    3  scaled gradient below ``gtol``
-    4  cost at the round-off floor (exact fit)
-    5  maximum number of iterations (not converged)
-    6  non-finite residual or step (failed)
+Stopping: ``SolverReport.status`` is the integer code of an
+:class:`expfit.SolverStatus` member (FTOL, XTOL, GTOL, EXACT_FIT,
+MAX_ITERATIONS, NONFINITE), converted to the enum on the host.
 """
 
 from __future__ import annotations
@@ -32,16 +28,10 @@ import jax
 import jax.numpy as jnp
 from jax import Array
 
-STATUS_MESSAGES = {
-    0: "running",
-    1: "converged: relative cost reduction below ftol",
-    2: "converged: relative step below xtol",
-    3: "converged: scaled gradient below gtol",
-    4: "converged: residual at the round-off floor (exact fit)",
-    5: "stopped: maximum number of iterations reached",
-    6: "failed: non-finite residual",
-}
-CONVERGED = (1, 2, 3, 4)
+from expfit.status import SolverStatus as S
+
+_RUNNING, _FTOL, _XTOL, _GTOL = int(S.RUNNING), int(S.FTOL), int(S.XTOL), int(S.GTOL)
+_EXACT, _CAP, _NONFINITE = int(S.EXACT_FIT), int(S.MAX_ITERATIONS), int(S.NONFINITE)
 
 
 @dataclass(frozen=True)
@@ -114,12 +104,14 @@ def levenberg_marquardt(
         iteration=jnp.asarray(0),
         n_residual=jnp.asarray(1),
         n_jacobian=jnp.asarray(1),
-        status=jnp.where(jnp.isfinite(cost0), jnp.where(cost0 <= floor, 4, 0), 6),
+        status=jnp.where(
+            jnp.isfinite(cost0), jnp.where(cost0 <= floor, _EXACT, _RUNNING), _NONFINITE
+        ),
     )
     n = x0.shape[0]
 
     def cond(s: LMState) -> Array:
-        return s.status == 0
+        return s.status == _RUNNING
 
     def body(s: LMState) -> LMState:
         # Damped step from the augmented least-squares problem (QR inside lstsq).
@@ -164,8 +156,8 @@ def levenberg_marquardt(
                 lam > 1e16 * jnp.max(scale**2),  # cannot make progress: treat as xtol
                 it >= solver.max_iterations,
             ],
-            [6, 4, 1, 2, 3, 2, 5],
-            default=0,
+            [_NONFINITE, _EXACT, _FTOL, _XTOL, _GTOL, _XTOL, _CAP],
+            default=_RUNNING,
         )
         return LMState(
             x=x,

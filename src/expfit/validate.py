@@ -1,4 +1,5 @@
-"""Input checks with messages that say what is wrong and where."""
+"""Input checks with messages that say what is wrong and where (one home for
+:func:`expfit.fit`, :func:`expfit.refit` and :func:`expfit.initial_estimate`)."""
 
 from __future__ import annotations
 
@@ -8,77 +9,141 @@ import numpy as np
 
 UNIFORM_RTOL = 1e-6
 """Relative tolerance on the sample spacing for a grid to count as uniform."""
+CONSTANT_RTOL = 16 * np.finfo(np.float64).eps
+"""A channel whose range is below this fraction of its largest value is constant."""
 
 
-def as_blocks(t, Y) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Normalise ``(t, Y)`` to a list of ``(t_b (n_b,), Y_b (m_b, n_b))`` float arrays.
+def _first_nonfinite(a: np.ndarray) -> tuple[tuple[int, ...], str]:
+    idx = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
+    v = a[idx]
+    return idx, ("nan" if np.isnan(v) else "inf" if v > 0 else "-inf")
+
+
+def _as_float(a, name: str, label: str) -> np.ndarray:
+    try:
+        return np.asarray(a, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{label}{name} must be a real numeric array ({exc})") from None
+
+
+def validate_block(
+    t_in, y_in, label: str = "", *, uniform: bool = True, uniform_hint: str = ""
+) -> tuple[np.ndarray, np.ndarray]:
+    """The one check of a block ``(t (n,), Y (m, n))`` for :func:`expfit.fit` and the estimate.
+
+    Finite values, a 1-D strictly increasing (and, if asked, uniform) time
+    grid, matching shapes, at least 3 samples, no constant channel.  Errors
+    name the block (``label``, e.g. ``"block 1: "``), the index and the fix.
+
+    Returns:
+        ``(t, Y)`` as float arrays, ``Y`` 2-D.
+    """
+    t = _as_float(t_in, "t", label)
+    y = _as_float(y_in, "Y", label)
+    if t.ndim != 1:
+        raise ValueError(f"{label}t must be 1-D of shape (n,), got shape {t.shape}")
+    n = t.shape[0]
+    if y.ndim == 1:
+        y = y[None, :]  # a single channel
+    if y.ndim != 2:
+        raise ValueError(f"{label}Y must be 2-D of shape (m, n), got shape {y.shape}")
+    if y.shape[1] != n:
+        hint = " (did you pass Y transposed?)" if y.shape[0] == n else ""
+        raise ValueError(
+            f"{label}shapes inconsistent: t has shape ({n},) so Y must have shape (m, {n}), "
+            f"got {y.shape}{hint}"
+        )
+    if n < 3:
+        raise ValueError(f"{label}need at least 3 samples, got {n}")
+    if y.shape[0] < 1:
+        raise ValueError(f"{label}Y has no channels (shape {y.shape})")
+    if not np.all(np.isfinite(t)):
+        (i,), what = _first_nonfinite(t)
+        raise ValueError(f"{label}t[{i}] is {what}: times must be finite")
+    if not np.all(np.isfinite(y)):
+        (c, i), what = _first_nonfinite(y)
+        raise ValueError(f"{label}Y[{c}, {i}] is {what}: data must be finite")
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        k = int(bad[0])
+        raise ValueError(
+            f"{label}t must be strictly increasing: t[{k + 1}] = {float(t[k + 1])!r} <= "
+            f"t[{k}] = {float(t[k])!r}"
+        )
+    if uniform:
+        step = float((t[-1] - t[0]) / (n - 1))
+        dev = np.abs(dt - step)
+        k = int(np.argmax(dev))
+        if dev[k] > UNIFORM_RTOL * step:
+            raise ValueError(
+                f"{label}t is not uniformly sampled: t[{k + 1}] - t[{k}] = {float(dt[k])!r} "
+                f"differs from the mean step T = {step!r} by more than {UNIFORM_RTOL:g} * T; "
+                + (uniform_hint or "resample first")
+            )
+    scale = np.max(np.abs(y), axis=1)
+    const = np.ptp(y, axis=1) <= CONSTANT_RTOL * scale
+    if np.any(const):
+        c = int(np.flatnonzero(const)[0])
+        kind = " (all zero)" if scale[c] == 0 else f" (every sample equals {float(y[c, 0])!r})"
+        raise ValueError(
+            f"{label}channel {c} is constant{kind}: it carries no information on the poles; "
+            f"remove it"
+        )
+    return t, y
+
+
+def as_blocks(t, Y, *, uniform: bool = True) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Validated ``[(t_b (n_b,), Y_b (m_b, n_b)), ...]`` from :func:`expfit.fit`'s ``(t, Y)``.
 
     ``t`` and ``Y`` are either arrays (one time grid) or equally long
     sequences of arrays (one grid per block, e.g. one per test).
     """
-    if isinstance(t, list | tuple) and not np.isscalar(t[0]):
+    if isinstance(t, list | tuple) and len(t) and not np.isscalar(t[0]):
         if not isinstance(Y, list | tuple) or len(Y) != len(t):
             raise ValueError("t is a list of time grids, so Y must be a list of the same length")
         pairs = list(zip(t, Y, strict=True))
     else:
         pairs = [(t, Y)]
-    blocks = []
-    for b, (tb, Yb) in enumerate(pairs):
-        where = f" (block {b})" if len(pairs) > 1 else ""
-        tb = np.asarray(tb, dtype=float)
-        Yb = np.asarray(Yb, dtype=float)
-        if tb.ndim != 1:
-            raise ValueError(f"t{where} must be 1-D (samples,), got shape {tb.shape}")
-        if Yb.ndim == 1:
-            Yb = Yb[None, :]
-        if Yb.ndim != 2 or Yb.shape[1] != tb.size:
-            raise ValueError(
-                f"Y{where} must have shape (channels, {tb.size}) to match t, got {Yb.shape}"
-            )
-        blocks.append((tb, Yb))
-    return blocks
+    hint = "pass initial=(sigma, omega) to fit non-uniform data"
+    return [
+        validate_block(
+            tb, Yb, f"block {b}: " if len(pairs) > 1 else "", uniform=uniform, uniform_hint=hint
+        )
+        for b, (tb, Yb) in enumerate(pairs)
+    ]
 
 
-def check_blocks(blocks: Sequence[tuple[np.ndarray, np.ndarray]], *, uniform: bool = True) -> None:
-    """Finite values, strictly increasing (and, if asked, uniform) time, no constant channel."""
-    channel = 0
-    for b, (t, Y) in enumerate(blocks):
-        where = f" (block {b})" if len(blocks) > 1 else ""
-        if t.size < 3:
-            raise ValueError(f"t{where} has {t.size} samples; at least 3 are needed")
-        bad = np.flatnonzero(~np.isfinite(t))
-        if bad.size:
-            raise ValueError(f"t{where}[{bad[0]}] is {t[bad[0]]}: times must be finite")
-        bad = np.argwhere(~np.isfinite(Y))
-        if bad.size:
-            c, k = bad[0]
-            raise ValueError(f"Y{where}[{c}, {k}] is {Y[c, k]}: data must be finite")
-        dt = np.diff(t)
-        bad = np.flatnonzero(dt <= 0)
-        if bad.size:
-            k = bad[0]
-            raise ValueError(
-                f"t{where} is not strictly increasing at sample {k + 1} ({t[k]!r} -> {t[k + 1]!r})"
-            )
-        if uniform:
-            step = (t[-1] - t[0]) / (t.size - 1)
-            dev = np.abs(dt - step)
-            k = int(np.argmax(dev))
-            if dev[k] > UNIFORM_RTOL * step:
-                raise ValueError(
-                    f"t{where} is not uniformly sampled: step {dt[k]!r} at sample {k + 1} "
-                    f"vs mean step {step!r} (the initial estimate needs uniform sampling; "
-                    f"pass initial=(sigma, omega) to fit non-uniform data)"
-                )
-        for c in range(Y.shape[0]):
-            row = Y[c]
-            if np.ptp(row) <= 1e-14 * max(np.max(np.abs(row)), 1e-300):
-                what = "all zero" if not np.any(row) else "constant"
-                raise ValueError(
-                    f"channel {channel + c}{where} (row {c} of Y) is {what}: it carries no "
-                    f"information on the decay rates; remove it"
-                )
-        channel += Y.shape[0]
+def check_inputs(blocks: Sequence[tuple[np.ndarray, np.ndarray]], inputs) -> list | None:
+    """``inputs`` of :func:`expfit.fit` as one finite (n_b,) float array per block, or None.
+
+    A single array is accepted for a single block.  An input that is zero
+    everywhere drives nothing and is refused.
+    """
+    if inputs is None:
+        return None
+    if isinstance(inputs, np.ndarray) or (
+        isinstance(inputs, list | tuple) and len(inputs) and np.isscalar(inputs[0])
+    ):
+        inputs = [inputs]
+    if not isinstance(inputs, list | tuple) or len(inputs) != len(blocks):
+        n = len(inputs) if isinstance(inputs, list | tuple) else type(inputs).__name__
+        raise ValueError(
+            f"inputs must be one 1-D array per block ({len(blocks)} block(s)), got {n}"
+        )
+    out = []
+    for b, (u, (t, _)) in enumerate(zip(inputs, blocks, strict=True)):
+        label = f"block {b}: " if len(blocks) > 1 else ""
+        u = _as_float(u, "inputs", label)
+        if u.shape != t.shape:
+            raise ValueError(f"{label}the input must have shape {t.shape} like t, got {u.shape}")
+        if not np.all(np.isfinite(u)):
+            (i,), what = _first_nonfinite(u)
+            raise ValueError(f"{label}input[{i}] is {what}: inputs must be finite")
+        if not np.any(u):
+            raise ValueError(f"{label}the input is zero everywhere: it drives nothing")
+        out.append(u)
+    return out
 
 
 def check_order(

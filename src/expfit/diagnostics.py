@@ -1,0 +1,222 @@
+"""Statistics at the solution: joint covariance, standard errors and the flags of a fit.
+
+Joint covariance (Gauss-Newton, scaled by the residual variance s^2 = RSS / dof).
+The full Jacobian of the separable model y = Phi(sigma, omega) N theta is
+``J = [A | B]``: ``A`` the columns of the nonlinear parameters at fixed theta,
+``B`` block diagonal over coefficient groups (``B_u`` = the basis rows of the
+group's channels; ties share a group, the constraints are in N).  With
+``K_u = B_u^T B_u`` and ``W_u = K_u^+ B_u^T A`` the inverse of J^T J is, by
+block elimination,
+
+    cov(sigma, omega)   = s^2 S^+,             S = (A - B W)^T (A - B W),
+    cov(theta_u, nl)    = -W_u cov(sigma, omega),
+    cov(theta_u, theta_v) = s^2 delta_uv K_u^+ + W_u cov(sigma, omega) W_v^T.
+
+``A - B W`` is A projected off the span of the basis (Kaufman's Jacobian); S is
+formed from its SVD (column-scaled), ``K_u`` from the SVD of the stacked
+triangular factors of the group's blocks, so no normal equations are formed.
+theta is mapped to the residues and static terms of every channel
+(``r = (a - i b)/2``, ``d``), which carries the ties and the constraint into the
+covariance (it is singular along a constraint, and tied channels are
+perfectly correlated).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from expfit.status import FitFlag, SolverStatus
+
+POOR_FIT_NRMSE = 0.05
+"""A channel whose RMS residual exceeds this fraction of its range is flagged."""
+RANK_RTOL = 1e-10
+"""Relative singular value of a column-scaled Jacobian below which it is rank-deficient."""
+DECAY_UNRESOLVED_FRACTION = 0.5
+"""A pair with sigma above this fraction of the decay bound (pi/T: it loses 80 % of its
+amplitude per sample) is flagged as unresolved: not a mode."""
+FULL_COVARIANCE_MAX = 2000
+"""Largest number of parameters for which ``covariance_full`` is formed (memory, JSON size)."""
+
+
+def _pinv_sym_from_svd(S: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, bool]:
+    """(V S^-2 V^T truncated, rank_deficient) from singular values S and right vectors V."""
+    if S.size == 0:
+        return np.zeros((V.shape[0], V.shape[0])), True
+    keep = S > RANK_RTOL * S[..., :1]
+    inv2 = np.where(keep, 1.0 / np.where(keep, S, 1.0) ** 2, 0.0)
+    return (V * inv2[..., None, :]) @ np.swapaxes(V, -1, -2), bool(np.any(~keep))
+
+
+def joint_covariance(
+    A: np.ndarray,
+    basis: np.ndarray,
+    block_sizes: tuple[int, ...],
+    group: np.ndarray,
+    n_groups: int,
+    s2: float,
+    linear_map: np.ndarray,
+    *,
+    full: bool,
+) -> tuple[np.ndarray, np.ndarray | None, bool]:
+    """Covariance of [sigma, omega] (2j, 2j) and of all parameters (solver order).
+
+    Args:
+        A: (m, n, 2j) derivative of every channel's model w.r.t. [sigma, omega].
+        basis: (B, n, p') derivative of a channel's model w.r.t. its free theta.
+        block_sizes: channels per block; group: (m,) coefficient group per channel.
+        s2: residual variance.
+        linear_map: (q, p') theta -> the channel's reported linear parameters.
+        full: also form the (2j + m q)^2 joint covariance.
+
+    Returns:
+        (cov_nonlinear, cov_full or None, rank_deficient).
+    """
+    m, _, P = A.shape
+    B, _, p = basis.shape
+    block = np.repeat(np.arange(B), block_sizes)
+    Rb = np.empty((B, p, p))
+    BtA = np.empty((m, p, P))  # B_c^T A_c
+    start = 0
+    for b, size in enumerate(block_sizes):  # loop over blocks (few), not samples
+        Qb, Rb[b] = np.linalg.qr(basis[b])
+        BtA[start : start + size] = np.einsum(
+            "pq,mqk->mpk", Rb[b].T, np.einsum("np,mnk->mpk", Qb, A[start : start + size])
+        )
+        start += size
+    # K_u = sum_{c in u} R_b(c)^T R_b(c), from the SVD of the stacked factors.
+    sizes = np.bincount(group, minlength=n_groups)
+    G = int(sizes.max())
+    stacked = np.zeros((n_groups, G, p, p))
+    slot = np.zeros(m, dtype=int)
+    seen = np.zeros(n_groups, dtype=int)
+    for c in range(m):  # channel bookkeeping (m small), no sample loop
+        slot[c] = seen[group[c]]
+        seen[group[c]] += 1
+    stacked[group, slot] = Rb[block]
+    _, Su, Vut = np.linalg.svd(stacked.reshape(n_groups, G * p, p), full_matrices=False)
+    Kinv, lin_deficient = _pinv_sym_from_svd(Su, np.swapaxes(Vut, -1, -2))
+    rhs = np.zeros((n_groups, p, P))
+    np.add.at(rhs, group, BtA)
+    W = Kinv @ rhs  # (U, p', 2j)
+
+    E = np.empty_like(A)
+    start = 0
+    for b, size in enumerate(block_sizes):
+        sl = slice(start, start + size)
+        E[sl] = A[sl] - np.einsum("np,mpk->mnk", basis[b], W[group[sl]])
+        start += size
+    J = E.reshape(-1, P)
+    colnorm = np.linalg.norm(J, axis=0)
+    colnorm = np.where(colnorm > 0, colnorm, 1.0)
+    _, S, Vt = np.linalg.svd(J / colnorm, full_matrices=False)
+    Sinv_sq, nl_deficient = _pinv_sym_from_svd(S, Vt.T)
+    cov_nn = s2 * Sinv_sq / np.outer(colnorm, colnorm)
+    deficient = nl_deficient or lin_deficient
+    if not full:
+        return cov_nn, None, deficient
+
+    # Free parameters: [nl (P), theta_0 (p'), ..., theta_{U-1}] -> reported per channel.
+    U = n_groups
+    L = linear_map  # (q, p')
+    q = L.shape[0]
+    W2 = W.reshape(U * p, P)
+    cov_tn = -W2 @ cov_nn  # (U p', P)
+    cov_tt = -cov_tn @ W2.T  # W cov_nn W^T
+    for u in range(U):  # the block diagonal s^2 K_u^+ (groups, not samples)
+        cov_tt[u * p : (u + 1) * p, u * p : (u + 1) * p] += s2 * Kinv[u]
+    LL = np.kron(np.eye(U), L)  # (U q, U p')
+    lin_tn = LL @ cov_tn  # (U q, P)
+    lin_tt = LL @ cov_tt @ LL.T  # (U q, U q)
+    rows = (group[:, None] * q + np.arange(q)[None, :]).ravel()  # channel -> its group's rows
+    n_full = P + m * q
+    cov = np.empty((n_full, n_full))
+    cov[:P, :P] = cov_nn
+    cov[P:, :P] = lin_tn[rows]
+    cov[:P, P:] = lin_tn[rows].T
+    cov[P:, P:] = lin_tt[np.ix_(rows, rows)]
+    return cov_nn, cov, deficient
+
+
+def flags_and_warnings(
+    *,
+    status: SolverStatus,
+    sigma: np.ndarray,
+    omega: np.ndarray,
+    cov_nn: np.ndarray,
+    nrmse: np.ndarray,
+    omega_max: float,
+    sigma_max: float,
+    rank_deficient: bool,
+    start_padded: int = 0,
+    notes: tuple[str, ...] = (),
+) -> tuple[frozenset[FitFlag], tuple[str, ...]]:
+    """The flags of a fit (pairs ordered by omega) and the warning texts made from them."""
+    j = sigma.size
+    flags: set[FitFlag] = set()
+    texts = list(notes)
+
+    def raise_(flag: FitFlag, text: str) -> None:
+        flags.add(flag)
+        texts.append(text)
+
+    if start_padded:
+        raise_(
+            FitFlag.START_PADDED,
+            f"the Appendix B estimate found {j - start_padded} of {j} pairs; "
+            f"{start_padded} start(s) were spread over the band: consider fewer pairs",
+        )
+    if not status.converged:
+        raise_(FitFlag.NOT_CONVERGED, f"solver did not converge ({status.message})")
+    if rank_deficient:
+        raise_(
+            FitFlag.RANK_DEFICIENT,
+            "rank-deficient Jacobian: some sigma/omega or coefficients are not identifiable "
+            "from these data; use fewer pairs",
+        )
+    ratio = omega / omega_max
+    se = np.sqrt(np.clip(np.diag(cov_nn), 0, None))
+    for k in range(j):
+        if ratio[k] > 0.98:
+            raise_(
+                FitFlag.OMEGA_AT_NYQUIST,
+                f"pair {k + 1}: omega = {omega[k]:.4g} rad/s is at the Nyquist bound "
+                f"pi/T = {omega_max:.4g} (aliased or spurious mode)",
+            )
+        if ratio[k] < 1e-3:
+            raise_(
+                FitFlag.OMEGA_AT_ZERO,
+                f"pair {k + 1}: omega = {omega[k]:.4g} rad/s is at the lower bound 0",
+            )
+        if sigma[k] < 1e-6 * omega_max:
+            raise_(
+                FitFlag.SIGMA_AT_ZERO,
+                f"pair {k + 1}: sigma = {sigma[k]:.3g} 1/s is at the lower bound 0",
+            )
+        if sigma[k] > DECAY_UNRESOLVED_FRACTION * sigma_max:
+            raise_(
+                FitFlag.DECAY_UNRESOLVED,
+                f"pair {k + 1}: sigma = {sigma[k]:.4g} 1/s decays faster than the sampling "
+                f"resolves (above {DECAY_UNRESOLVED_FRACTION:g} x pi/T_min = "
+                f"{DECAY_UNRESOLVED_FRACTION * sigma_max:.4g} 1/s): not a mode; "
+                f"use fewer pairs",
+            )
+        if se[k] > 0.5 * sigma[k] or se[j + k] > 0.5 * omega[k]:
+            raise_(
+                FitFlag.POORLY_DETERMINED,
+                f"pair {k + 1} is poorly determined (standard error above half its value)",
+            )
+    poles = -sigma + 1j * omega
+    for a in range(j):
+        for b in range(a + 1, j):
+            if abs(poles[a] - poles[b]) < 1e-3 * abs(poles[a]):
+                raise_(
+                    FitFlag.COINCIDENT_PAIRS, f"pairs {a + 1} and {b + 1} coincide: use fewer pairs"
+                )
+    worst = int(np.argmax(nrmse))
+    if nrmse[worst] > POOR_FIT_NRMSE:
+        raise_(
+            FitFlag.POOR_FIT,
+            f"poor fit: channel {worst} has NRMSE {nrmse[worst]:.3g} "
+            f"(> {POOR_FIT_NRMSE}); {int(np.sum(nrmse > POOR_FIT_NRMSE))} channel(s) above",
+        )
+    return frozenset(flags), tuple(texts)

@@ -1,0 +1,298 @@
+"""The fit at a fixed order: problem -> start -> Levenberg-Marquardt -> :class:`FitResult`.
+
+Pipeline: Appendix B initial estimate (eq. 28-31, on the responses) ->
+variable projection objective (eq. 4-5 with the linear coefficients
+eliminated) -> Levenberg-Marquardt -> coefficients, joint covariance and
+flags (:mod:`expfit.diagnostics`) -> :class:`FitResult`.
+
+The layering is a line: ``fixed_order`` (this module) <- ``order`` (the search
+over j) <- ``api`` (:func:`expfit.fit`); nothing here imports upward.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from expfit.diagnostics import FULL_COVARIANCE_MAX, flags_and_warnings, joint_covariance
+from expfit.estimate import initial_estimate
+from expfit.problem import Problem, build_problem
+from expfit.projection import at_solution, residual
+from expfit.result import FitResult
+from expfit.solver import LevenbergMarquardt, levenberg_marquardt
+from expfit.status import SolverStatus
+from expfit.stepbasis import step_coefficients
+from expfit.validate import check_order
+
+START_SIGMA_FRACTION = 0.5
+"""A start beyond the decay bound is moved to this fraction of it."""
+
+
+@partial(jax.jit, static_argnames=("solver",))
+def solve(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
+    """The jitted Levenberg-Marquardt run on the projected residual (a :class:`SolverReport`)."""
+    return levenberg_marquardt(lambda x: residual(x, problem), x0, solver)
+
+
+_at_solution = jax.jit(at_solution)
+
+
+def make_problem(
+    blocks, n_pairs: int, *, inputs, static_term: bool, zero_initial_velocity: bool, tie_groups
+) -> Problem:
+    problem = build_problem(
+        blocks,
+        n_pairs,
+        tie_groups=tie_groups,
+        zero_velocity=zero_initial_velocity,
+        static_term=static_term,
+        inputs=inputs,
+    )
+    st = problem.structure
+    check_order(blocks, n_pairs, st.n_free_per_row, st.n_groups)
+    # transfer the data arrays once, not at every jitted call (scales stay Python floats)
+    return problem.replace_data(jax.device_put(problem.data))
+
+
+def fit_blocks(
+    blocks: list[tuple[np.ndarray, np.ndarray]],
+    n_pairs: int,
+    *,
+    inputs: list[np.ndarray] | None,
+    static_term: bool,
+    zero_initial_velocity: bool,
+    tie_groups: tuple[tuple[int, ...], ...],
+    solver: LevenbergMarquardt,
+    initial: tuple | None = None,
+    estimate=None,
+) -> FitResult:
+    """:func:`expfit.fit` for a fixed order on validated blocks (inside the numerics context).
+
+    ``estimate``: a precomputed :class:`~expfit.estimate.InitialEstimate` for
+    ``n_pairs`` (order selection computes it anyway), used when ``initial`` is None.
+    """
+    problem = make_problem(
+        blocks,
+        n_pairs,
+        inputs=inputs,
+        static_term=static_term,
+        zero_initial_velocity=zero_initial_velocity,
+        tie_groups=tie_groups,
+    )
+    om_max = float(problem.omega_max)
+    sig_max = float(problem.sigma_max) * om_max
+    notes: list[str] = []
+    info: dict = {}
+    filled = 0
+    if initial is None:
+        est = (
+            estimate
+            if estimate is not None
+            else initial_estimate(
+                blocks if len(blocks) > 1 else blocks[0][0],
+                None if len(blocks) > 1 else blocks[0][1],
+                n_pairs,
+            )
+        )
+        sigma0, omega0 = np.asarray(est.sigma, float), np.asarray(est.omega, float)
+        notes += [f"initial estimate: {w}" for w in est.warnings]
+        info["estimate_pairs_found"] = int(sigma0.size)
+        sigma0, omega0, filled = complete_start(sigma0, omega0, n_pairs, om_max)
+        sigma0 = np.minimum(sigma0, START_SIGMA_FRACTION * sig_max)
+    else:
+        sigma0, omega0 = (np.asarray(a, float).ravel() for a in initial)
+        if sigma0.size != n_pairs or omega0.size != n_pairs:
+            raise ValueError(
+                f"initial sigma and omega must have n_pairs={n_pairs} entries, "
+                f"got {sigma0.size} and {omega0.size}"
+            )
+        if np.any(sigma0 <= 0) or np.any(omega0 <= 0) or np.any(omega0 >= om_max):
+            raise ValueError(f"initial values need sigma > 0 and 0 < omega < pi/T = {om_max:.6g}")
+        if np.any(sigma0 >= sig_max):
+            raise ValueError(
+                f"initial sigma must be below the decay bound pi/T_min = {sig_max:.6g} 1/s "
+                f"(a faster decay is not resolved by the sampling)"
+            )
+    x0 = jnp.asarray(start_vector(sigma0, omega0, om_max, sig_max))
+    report = solve(x0, problem, solver)
+    return finish(
+        problem,
+        report,
+        sigma0,
+        omega0,
+        blocks,
+        inputs,
+        tuple(notes),
+        method="levenberg-marquardt",
+        start_padded=filled,
+        info=info,
+    )
+
+
+def start_vector(sigma0, omega0, omega_max: float, sigma_max: float) -> np.ndarray:
+    """:func:`expfit.projection.from_physical` in numpy (the start is data, not traced)."""
+
+    def logit(r):
+        return np.log(r) - np.log1p(-r)
+
+    return np.concatenate([logit(sigma0 / sigma_max), logit(omega0 / omega_max)])
+
+
+def complete_start(sigma0, omega0, n_pairs, omega_max):
+    """Pad a short initial estimate with pairs spread geometrically over the band."""
+    missing = n_pairs - sigma0.size
+    if missing <= 0:
+        return sigma0[:n_pairs], omega0[:n_pairs], 0
+    grid = omega_max * np.geomspace(0.02, 0.8, missing + 2)[1:-1]
+    return (
+        np.concatenate([sigma0, 0.1 * grid]),
+        np.concatenate([omega0, grid]),
+        missing,
+    )
+
+
+def finish(
+    problem: Problem,
+    report,
+    sigma0,
+    omega0,
+    blocks,
+    inputs,
+    notes: tuple[str, ...],
+    *,
+    method: str,
+    start_padded: int = 0,
+    info: dict | None = None,
+) -> FitResult:
+    """Coefficients, statistics, covariance and flags at the solver's solution."""
+    st = problem.structure
+    j = st.n_pairs
+    report = jax.device_get(report)
+    out = {k: np.asarray(v) for k, v in jax.device_get(_at_solution(report.x, problem)).items()}
+    order = np.argsort(out["omega"], kind="stable")
+    sigma, omega = out["sigma"][order], out["omega"][order]
+    beta = out["beta"]  # (m, p): [a_1, b_1, ..., (d)] solver order
+    c = (beta[:, 0 : 2 * j : 2] - 1j * beta[:, 1 : 2 * j : 2])[:, order]
+    residues = 0.5 * c
+    static = beta[:, -1].copy() if st.static_term else np.zeros(beta.shape[0])
+    poles = -sigma + 1j * omega
+
+    # Residuals and per-channel statistics on each block's real samples.
+    fitted_all = out["fitted"]
+    fitted, nrmse, r2, rss = [], [], [], 0.0
+    start = 0
+    for tb, Yb in blocks:
+        F = fitted_all[start : start + Yb.shape[0], : tb.size]
+        fitted.append(F)
+        E = Yb - F
+        rss += float(np.sum(E**2))
+        nrmse.append(np.sqrt(np.mean(E**2, axis=1)) / np.ptp(Yb, axis=1))
+        sst = np.sum((Yb - Yb.mean(axis=1, keepdims=True)) ** 2, axis=1)
+        r2.append(1.0 - np.sum(E**2, axis=1) / sst)
+        start += Yb.shape[0]
+    nrmse, r2 = np.concatenate(nrmse), np.concatenate(r2)
+    n_obs = problem.n_samples
+    n_params = 2 * j + st.n_free_per_row * st.n_groups
+    dof = max(n_obs - n_params, 1)
+    s2 = rss / dof
+
+    # Reported linear parameters per channel: [Re r_1, Im r_1, ..., (d)] = L theta.
+    N = np.asarray(problem.data["N"])
+    scale = np.asarray(problem.coefficient_scale)
+    half = np.ones(st.n_basis)
+    half[0 : 2 * j : 2], half[1 : 2 * j : 2] = 0.5, -0.5
+    L = (half * scale)[:, None] * N
+    m = beta.shape[0]
+    q = st.n_basis
+    full = 2 * j + m * q <= FULL_COVARIANCE_MAX
+    cov_nn, cov_full, rank_def = joint_covariance(
+        out["A"],
+        out["basis"],
+        st.block_sizes,
+        np.asarray(problem.data["group"]),
+        st.n_groups,
+        s2,
+        L,
+        full=full,
+    )
+    # Order pairs by omega everywhere.
+    perm_nl = np.concatenate([order, j + order])
+    cov_nn = cov_nn[np.ix_(perm_nl, perm_nl)]
+    if cov_full is not None:
+        lin = np.concatenate([np.stack([2 * order, 2 * order + 1], 1).ravel(), np.arange(2 * j, q)])
+        perm = np.concatenate([perm_nl, (2 * j + np.arange(m)[:, None] * q + lin[None, :]).ravel()])
+        cov_full = cov_full[np.ix_(perm, perm)]
+
+    status = SolverStatus.parse(int(report.status))
+    sigma_max = float(problem.sigma_max) * float(problem.omega_max)
+    flags, warnings = flags_and_warnings(
+        status=status,
+        sigma=sigma,
+        omega=omega,
+        cov_nn=cov_nn,
+        nrmse=nrmse,
+        omega_max=float(problem.omega_max),
+        sigma_max=sigma_max,
+        rank_deficient=rank_def,
+        start_padded=start_padded,
+        notes=notes,
+    )
+    solver_info = dict(
+        method=method,
+        iterations=int(report.iterations),
+        n_residual=int(report.n_residual),
+        n_jacobian=int(report.n_jacobian),
+        status=status.name,
+        message=status.message,
+        initial_cost=float(report.initial_cost) * problem.y_scale**2,
+        rank_deficient=bool(rank_def),
+    )
+    constraints = dict(
+        # g_k(0) = 0: without a static term x(0) = 0 holds by construction
+        zero_initial_displacement=not st.static_term,
+        zero_initial_velocity=st.zero_velocity,
+        static_term=st.static_term,
+        tie_groups=[list(map(int, g)) for g in _tie_groups(problem) if len(g) > 1],
+    )
+    extra = dict(info or {})
+    extra["sigma_max"] = sigma_max
+    if cov_full is None:
+        extra["covariance_full"] = (
+            f"not formed: {2 * j + m * q} parameters > FULL_COVARIANCE_MAX = {FULL_COVARIANCE_MAX}"
+        )
+    return FitResult(
+        sigma=sigma,
+        omega=omega,
+        coefficients=step_coefficients(poles, residues, static),
+        covariance=cov_nn,
+        times=tuple(np.asarray(tb, float) for tb, _ in blocks),
+        data=tuple(np.asarray(Yb, float) for _, Yb in blocks),
+        nrmse=nrmse,
+        r2=r2,
+        cost=0.5 * rss,
+        noise_std=float(np.sqrt(s2)),
+        n_observations=int(n_obs),
+        n_parameters=int(n_params),
+        solver=solver_info,
+        constraints=constraints,
+        initial_sigma=np.asarray(sigma0, float),
+        initial_omega=np.asarray(omega0, float),
+        warnings=warnings,
+        info=extra,
+        residues=residues,
+        static=static,
+        inputs=None if inputs is None else tuple(np.asarray(u, float) for u in inputs),
+        covariance_full=cov_full,
+        flags=flags,
+        fitted_curves=tuple(fitted),
+    )
+
+
+def _tie_groups(problem: Problem) -> list[list[int]]:
+    d = problem.data
+    members = np.asarray(d["members"])
+    mask = np.asarray(d["member_mask"]) > 0
+    return [list(members[u][mask[u]]) for u in range(members.shape[0])]
