@@ -389,7 +389,7 @@ def test_unreadable_files(tmp_path):
 
 
 def test_messages_are_one_line(tmp_path):
-    with pytest.raises(InputError) as err:
+    with pytest.raises(InputError, match=r"car\.toml: invalid TOML: \S") as err:
         read_car(car_file(tmp_path, FORMATS_EXAMPLE + "[test\n"))
     assert "\n" not in str(err.value)
 

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
 import scipy.signal
+import sympy as sp
 
+from gqcar.modal import ModalModel
 from gqcar.params import paper_baseline
 from gqcar.quarter_car import (
     QuarterCar,
@@ -37,13 +40,12 @@ def test_paper_parameters_and_from_car():
         140.0,
     )
     assert q.wheel_hop_eq27_hz() == pytest.approx(12.41, abs=0.005)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="XX"):
         QuarterCar.from_car(paper_baseline(), "XX")
 
 
 def _hand_tf():
     """X_s/U and X_u/U from the equations of motion, solved symbolically (Cramer)."""
-    sp = pytest.importorskip("sympy")
     s, ms, mu, ks, kt, cs, ct = sp.symbols("s m_s m_u k_s k_t c_s c_t")
     Xs, Xu, U = sp.symbols("X_s X_u U")
     eqs = [
@@ -101,17 +103,76 @@ def test_dc_gain_and_step():
     np.testing.assert_allclose(y[:, 0], ys, rtol=0, atol=1e-9)
 
 
+def mck(q: QuarterCar) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``M x'' + C x' + K x = b_k u + b_c u'``, ``x = [x_s, x_u]``: the equations of motion."""
+    M = np.diag([q.sprung_mass_kg, q.unsprung_mass_kg])
+    ks, kt = q.suspension_stiffness_N_per_m, q.tyre_stiffness_N_per_m
+    cs, ct = q.suspension_damping_Ns_per_m, q.tyre_damping_Ns_per_m
+    K = np.array([[ks, -ks], [-ks, ks + kt]])
+    C = np.array([[cs, -cs], [-cs, cs + ct]])
+    return M, C, K, np.array([0.0, kt]), np.array([0.0, ct])
+
+
+def exact_modes(q: QuarterCar) -> tuple[complex, complex]:
+    """(body, hop) poles (upper half plane) from the quadratic eigenvalue problem of :func:`mck`.
+
+    The hop is the mode whose eigenvector moves the wheel more than the body; independent of
+    the class's state space and polynomials.
+    """
+    M, C, K, _, _ = mck(q)
+    Z, eye = np.zeros((2, 2)), np.eye(2)
+    lam, V = scipy.linalg.eig(np.block([[Z, eye], [-K, -C]]), np.block([[eye, Z], [Z, M]]))
+    upper = np.flatnonzero(lam.imag > 0)
+    assert upper.size == 2, "both modes of the test cars are underdamped"
+    ratio = np.abs(V[1, upper]) / np.abs(V[0, upper])  # |x_u| / |x_s|
+    body, hop = upper[np.argsort(ratio)]
+    return complex(lam[body]), complex(lam[hop])
+
+
+def exact_body_response(q: QuarterCar, s: np.ndarray) -> np.ndarray:
+    """X_s / U at the points ``s`` by a linear solve of :func:`mck` per point."""
+    M, C, K, bk, bc = mck(q)
+    return np.array([np.linalg.solve(K + sk * C + sk**2 * M, bk + sk * bc)[0] for sk in s])
+
+
 def test_modes_and_wheel_hop_of_quarter_car():
     q = QuarterCar.paper()
+    body, hop_pole = exact_modes(q)
     modes = modes_of(q.state_space())
     assert len(modes) == 2 and modes[0].frequency_hz < modes[1].frequency_hz
+    # both modes equal the eigenvalues of the second-order system (round-off of eig)
+    assert modes[0].frequency_hz == pytest.approx(abs(body) / (2 * np.pi), rel=1e-10)
+    assert modes[0].damping_ratio == pytest.approx(-body.real / abs(body), rel=1e-10)
     hop = wheel_hop_mode(q.state_space())
-    # "slightly lower" than eq. (27), section 10.2
-    assert q.wheel_hop_eq27_hz() - 0.5 < hop.frequency_hz < q.wheel_hop_eq27_hz()
+    assert hop.pole == pytest.approx(hop_pole, rel=1e-10)
+    assert hop.frequency_hz == pytest.approx(abs(hop_pole) / (2 * np.pi), rel=1e-10)
+    assert hop.damping_ratio == pytest.approx(-hop_pole.real / abs(hop_pole), rel=1e-10)
+    assert wheel_hop_from_poles(q.state_space()) == pytest.approx(hop.frequency_hz, rel=1e-12)
+    # "slightly lower" than eq. (27), section 10.2: 12.37 against 12.41 Hz
+    assert q.wheel_hop_eq27_hz() - 0.1 < hop.frequency_hz < q.wheel_hop_eq27_hz()
+    # eq. (26) holds the body still, an approximation: the exact damping ratio is 0.1006,
+    # eq. (26) gives 0.0955 (5 %); 10 % bounds the sprung mass's influence at this mass ratio
     zeta26 = wheel_hop_eq26_damping(45.0, 250e3, 23.6e3, 50.0, 620.0)
+    assert zeta26 == pytest.approx(670.0 / (2 * np.sqrt(273.6e3 * 45.0)), rel=1e-12)
     assert hop.damping_ratio == pytest.approx(zeta26, rel=0.1)
-    assert abs(hop.pole) / (2 * np.pi) == pytest.approx(hop.frequency_hz)
-    assert modes[0].frequency_hz == pytest.approx(2.0, abs=0.1)  # body bounce
+
+
+@pytest.mark.parametrize("mass_kg", [33.75, 45.0, 56.25])
+def test_wheel_hop_exact_against_unsprung_mass(mass_kg):
+    """Table 4's masses: the hop pole of the class equals the exact eigenvalue."""
+    q = QuarterCar.paper()
+    q = QuarterCar(
+        q.sprung_mass_kg,
+        mass_kg,
+        q.suspension_stiffness_N_per_m,
+        q.tyre_stiffness_N_per_m,
+        q.suspension_damping_Ns_per_m,
+        q.tyre_damping_Ns_per_m,
+    )
+    _, hop_pole = exact_modes(q)
+    assert wheel_hop_from_poles(q.state_space()) == pytest.approx(
+        abs(hop_pole) / (2 * np.pi), rel=1e-10
+    )
 
 
 def test_wheel_hop_of_paper_g_red():
@@ -125,3 +186,37 @@ def test_wheel_hop_of_paper_g_red():
 def test_wheel_hop_none_in_band():
     with pytest.raises(ValueError, match="no pole pair"):
         wheel_hop_from_poles(np.array([-1 + 10j, -1 - 10j, -3.0]))
+
+
+def decoupled_body_model(car, sprung_mass_kg: float = 137.0) -> ModalModel:
+    """Four separate masses on the test suspension: the rig's receptance in closed form.
+
+    Corner e is ``1 / (m s^2 + c_e s + k_e)`` with the test suspension ``(k_e, c_e)``; its
+    poles are ``-sigma +- i omega`` with ``sigma = c/2m``, ``omega = sqrt(k/m - sigma^2)`` and
+    the residue at ``-sigma + i omega`` is ``1 / (2 i m omega)``.  Through the chain (the
+    test suspension swapped for the new one, wheel and tyre added) corner i's G_ii is then
+    exactly the classic quarter car of that corner with sprung mass ``m``: the analytic
+    case for the study's and the wheel-hop table's numbers.
+    """
+    k = car.test.stiffness_N_per_m.per_corner()
+    c = car.test.damping_Ns_per_m.per_corner()
+    m = float(sprung_mass_kg)
+    sigma = c / (2.0 * m)
+    omega = np.sqrt(k / m - sigma**2)
+    res = np.zeros((4, 4, 4), complex)
+    res[np.arange(4), np.arange(4), np.arange(4)] = 1.0 / (2j * m * omega)
+    return ModalModel(sigma, omega, res)
+
+
+def test_decoupled_body_model_is_the_rig_receptance():
+    car = paper_baseline()
+    model = decoupled_body_model(car)
+    s = 2j * np.pi * np.array([0.0, 0.7, 3.0, 20.0])
+    H = model.receptance(s)
+    k = car.test.stiffness_N_per_m.per_corner()
+    c = car.test.damping_Ns_per_m.per_corner()
+    for e in range(4):
+        np.testing.assert_allclose(H[:, e, e], 1.0 / (137.0 * s**2 + c[e] * s + k[e]), rtol=1e-12)
+    off = H.copy()
+    off[:, np.arange(4), np.arange(4)] = 0.0
+    assert np.max(np.abs(off)) == 0.0

@@ -9,18 +9,26 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.optimize
+import scipy.signal
 
 from gqcar.build import build
 from gqcar.chain import ground_to_body
 from gqcar.errors import InputError
 from gqcar.params import paper_baseline
-from gqcar.study import parse_value, parse_vary, run_study, variant_cars
+from gqcar.quarter_car import QuarterCar
+from gqcar.study import CHUNK, SETTLING_BAND, parse_value, parse_vary, run_study, variant_cars
 
 _spec = importlib.util.spec_from_file_location(
     "_synthetic_car", Path(__file__).with_name("test_receptance.py")
 )
 syn = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(syn)
+_spec_qc = importlib.util.spec_from_file_location(
+    "_quarter_car_cases", Path(__file__).with_name("test_quarter_car.py")
+)
+qc = importlib.util.module_from_spec(_spec_qc)
+_spec_qc.loader.exec_module(qc)
 
 KF = "suspension.stiffness_N_per_mm.front"
 CF = "suspension.damping_Ns_per_mm.front"
@@ -124,11 +132,118 @@ def test_batched_equals_one_at_a_time(model):
         assert res.dc_gain[v] == pytest.approx(b.dc_gain, rel=1e-9)
         assert res.wheel_hop_reduced_hz[v] == pytest.approx(b.wheel_hop_hz, rel=1e-9)
         assert res.step[v, -1] == pytest.approx(b.dc_gain, rel=2e-2)
-    assert np.all(np.isfinite(res.resonance_hz[:, 0]))
-    assert np.all(res.overshoot_pct >= 0) and np.all(res.settling_time_s > 0)
+        # features of the one-at-a-time responses: overshoot over the DC gain; the body
+        # resonance within one step of the log grid of the grid's largest |G|
+        assert res.overshoot_pct[v] == pytest.approx(
+            100.0 * (y.max() - b.dc_gain) / b.dc_gain, rel=1e-6
+        )
+        k = int(np.argmax(np.abs(H)))
+        step = res.freq_hz[1] / res.freq_hz[0]
+        assert np.nanmin(np.abs(np.log(res.resonance_hz[v] / res.freq_hz[k]))) <= np.log(step)
+        # the refined peak exceeds the sampled one by at most the log-log curvature, ~1/zeta^2
+        # ~ 100 for these modes, times (h/2)^2 / 2 = 4e-6: 4e-4
+        assert np.nanmax(res.peak_magnitude[v]) == pytest.approx(np.abs(H[k]), rel=1e-3)
     assert "variants" in res.format_table()
     csv = res.to_csv().splitlines()
     assert len(csv) == len(res) + 1 and csv[0].startswith("variant,")
+
+
+def _exact_step(q: QuarterCar):
+    """Unit-step response of X_s/U as a function of t: partial fractions of H(s)/s (scipy)."""
+    M, C, K, bk, bc = qc.mck(q)
+    ms, mu = q.sprung_mass_kg, q.unsprung_mass_kg
+    # X_s/U = (c_s s + k_s)(c_t s + k_t) / det(K + sC + s^2 M), det from the 2x2 matrices
+    num = np.polymul([C[0, 1], K[0, 1]], [-bc[1], -bk[1]])
+    den = np.polysub(
+        np.polymul([ms, C[0, 0], K[0, 0]], [mu, C[1, 1], K[1, 1]]),
+        np.polymul([C[0, 1], K[0, 1]], [C[0, 1], K[0, 1]]),
+    )
+    r, p, _ = scipy.signal.residue(num, np.polymul(den, [1.0, 0.0]))
+    return r, p
+
+
+def _step_at(r: np.ndarray, p: np.ndarray, t) -> np.ndarray:
+    return np.real(np.exp(np.multiply.outer(np.atleast_1d(t), p)) @ r)
+
+
+def test_features_equal_classic_quarter_car():
+    """Resonances, peaks, overshoot, settling, DC gain and hop against a classic quarter car.
+
+    Separate sprung masses on the rig make G_11 exactly the quarter car of corner FL
+    (``test_quarter_car.decoupled_body_model``); the expected values are computed here from
+    its equations of motion: |X_s/U| maximised by scipy, the step response from partial
+    fractions, the hop from the quadratic eigenvalue problem.
+    """
+    car = paper_baseline()
+    m_s = 137.0
+    res = run_study(
+        qc.decoupled_body_model(car, m_s),
+        car,
+        [(CF, ["100%", "200%"]), ("unsprung.mass_kg.front", ["75%", "125%"])],
+    )
+    assert len(res) == 5
+    t = res.t_s
+    dt = t[1] - t[0]
+    lf = np.log(res.freq_hz)
+    for v, c in enumerate(res.cars):
+        q = QuarterCar.from_car(c, "FL", sprung_mass_kg=m_s)
+        H = qc.exact_body_response(q, 2j * np.pi * res.freq_hz)
+        np.testing.assert_allclose(res.response[v], H, rtol=1e-9)
+
+        # resonances: the two local maxima of |X_s/U| (body bounce, wheel hop); none more
+        def logmag(x, q=q):
+            return -np.log(np.abs(qc.exact_body_response(q, [2j * np.pi * np.exp(x)])[0]))
+
+        mag = np.abs(H)
+        idx = np.flatnonzero((mag[1:-1] > mag[:-2]) & (mag[1:-1] >= mag[2:])) + 1
+        assert idx.size == 2
+        for k, i in enumerate(idx):
+            opt = scipy.optimize.minimize_scalar(
+                logmag, bounds=(lf[i - 1], lf[i + 1]), method="bounded", options={"xatol": 1e-12}
+            )
+            # a parabola through log|G| at 3 points of the log grid, step h = ln(1000)/1199
+            # = 5.8e-3: its vertex is off by O(h^2) = 3.3e-5 times the peak's |y^(3) / y''|
+            # (up to 2.4 for the broad hop peak at double damping: 7.8e-5 measured); the
+            # peak value by O(h^2) of the curvature (1.8e-5 measured).  Half a grid step
+            # (2.9e-3), what an unrefined argmax gives, fails both.
+            assert res.resonance_hz[v, k] == pytest.approx(np.exp(opt.x), rel=2e-4)
+            assert res.peak_magnitude[v, k] == pytest.approx(np.exp(-opt.fun), rel=5e-5)
+        assert np.isnan(res.resonance_hz[v, 2]) and np.isnan(res.peak_magnitude[v, 2])
+        # step response: the exact one on the same grid, overshoot from its samples
+        r, p = _exact_step(q)
+        y = _step_at(r, p, t)
+        np.testing.assert_allclose(res.step[v], y, rtol=0, atol=1e-10)
+        assert res.dc_gain[v] == pytest.approx(1.0, rel=1e-12)  # Appendix D: unity
+        assert res.overshoot_pct[v] == pytest.approx(100.0 * (y.max() - 1.0), rel=1e-8)
+        # the continuous maximum exceeds the sampled one by at most max|y''| dt^2 / 8,
+        # |y''| <= sum |r_k| |p_k|^2
+        opt = scipy.optimize.minimize_scalar(
+            lambda x, r=r, p=p: -_step_at(r, p, x)[0],
+            bounds=(t[np.argmax(y) - 1], t[np.argmax(y) + 1]),
+            method="bounded",
+            options={"xatol": 1e-10},
+        )
+        bound = np.sum(np.abs(r) * np.abs(p) ** 2) * dt**2 / 8
+        assert -1e-12 <= -opt.fun - y.max() <= bound
+
+        # settling: the last 2 % band crossing lies in the grid step before the reported time
+        def err(x, r=r, p=p):
+            return abs(_step_at(r, p, x)[0] - 1.0) - SETTLING_BAND
+
+        ts = res.settling_time_s[v]
+        assert err(ts - dt) > 0 >= max(err(x) for x in t[t >= ts])
+        crossing = scipy.optimize.brentq(err, ts - dt, ts)
+        assert ts - dt < crossing <= ts
+        # wheel hop: full order and G_red (order 6 >= the 4 states observable from corner 1)
+        hop_hz = abs(qc.exact_modes(q)[1]) / (2 * np.pi)
+        assert res.wheel_hop_hz[v] == pytest.approx(hop_hz, rel=1e-9)
+        assert res.wheel_hop_reduced_hz[v] == pytest.approx(hop_hz, rel=1e-8)
+    # doubling the front damping at the same wheel mass lowers the overshoot and the body
+    # peak; it raises the body's response at the hop (the stiffer damper couples the wheel)
+    for lo, hi in ((1, 3), (2, 4)):
+        assert res.overshoot_pct[hi] < res.overshoot_pct[lo]
+        assert res.peak_magnitude[hi, 0] < res.peak_magnitude[lo, 0]
+        assert res.peak_magnitude[hi, 1] > res.peak_magnitude[lo, 1]
 
 
 def test_dc_gain_unchanged_by_damping(model):
@@ -155,8 +270,19 @@ def test_progress_counts_variants(model):
 def test_thousand_variants(model):
     vals = np.linspace(15.0, 40.0, 999)
     seen = []
-    res = run_study(model, paper_baseline(), [(KF, vals)], progress=lambda d, n: seen.append(d))
-    assert len(res) == 1000 and seen[0] == 0 and seen[-1] == 1000 and len(seen) > 2
+    # coarser grids than the defaults: the chunking does not depend on them
+    res = run_study(
+        model,
+        paper_baseline(),
+        [(KF, vals)],
+        progress=lambda d, n: seen.append(d),
+        freq_hz=np.geomspace(0.1, 100.0, 240),
+        t_s=np.arange(301) * 0.01,
+    )
+    # progress after each chunk of CHUNK = 128 variants, the last one padded; the
+    # boundary variants checked below assume that chunk size
+    assert CHUNK == 128
+    assert len(res) == 1000 and seen == [0, *range(128, 1000, 128), 1000]
     assert np.all(np.isfinite(res.dc_gain)) and np.all(np.isfinite(res.wheel_hop_hz))
     # above REDUCE_AUTO_MAX the reduced column is empty and the result says why
     assert np.all(np.isnan(res.wheel_hop_reduced_hz))
@@ -172,11 +298,19 @@ def test_thousand_variants(model):
         assert np.max(np.abs(res.step[v] - y)) <= 1e-9 * np.max(np.abs(y))
 
 
-def test_reduced_column_on_request_above_the_auto_limit(model):
-    vals = np.linspace(20.0, 30.0, 256)  # with the baseline 257 > REDUCE_AUTO_MAX variants
+def test_reduced_column_on_request_above_the_auto_limit(model, monkeypatch):
+    import gqcar.study
+
+    # the limit is read per call: 3 here, so that 4 variants are above it without paying
+    # for 257 balanced reductions
+    monkeypatch.setattr(gqcar.study, "REDUCE_AUTO_MAX", 3)
+    vals = np.linspace(20.0, 30.0, 3)  # with the baseline 4 > REDUCE_AUTO_MAX variants
+    auto = run_study(model, paper_baseline(), [(KF, vals)])
+    assert auto.reduced_note.startswith("not computed: 4 variants > 3")
+    assert np.all(np.isnan(auto.wheel_hop_reduced_hz))
     res = run_study(model, paper_baseline(), [(KF, vals)], reduce=True)
     assert res.reduced_note == "" and np.all(np.isfinite(res.wheel_hop_reduced_hz))
-    for v in (0, 150, 256):
+    for v in range(4):
         assert res.wheel_hop_reduced_hz[v] == pytest.approx(
             build(model, res.cars[v]).wheel_hop_hz, rel=1e-9
         )

@@ -2,17 +2,27 @@
 
 from __future__ import annotations
 
+import importlib.util
+import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gqcar.identify import fit_step_tests
 from gqcar.io.steptest_csv import read_step_tests
 from gqcar.params import paper_baseline
+from gqcar.quarter_car import QuarterCar
 from gqcar.reference import fox_like
 from gqcar.wheelhop import format_wheel_hop_table, wheel_hop_table
 
 DATA = Path(__file__).parents[1] / "data" / "fox"
+
+_spec = importlib.util.spec_from_file_location(
+    "_quarter_car_cases", Path(__file__).with_name("test_quarter_car.py")
+)
+qc = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(qc)
 
 
 @pytest.fixture(scope="module")
@@ -27,9 +37,13 @@ def test_eq27_matches_table_4(rows):
 
 
 def test_reduced_pole_matches_reference(rows):
+    # README "Accuracy": the wheel hop within 2 % at order 6 (measured 1.22 % for the
+    # recommended fit).  j = 3 here (a fast fit); the hop band is where the step tests carry
+    # least information, so the full-order pole gets the same 2 % (measured 0.5 % at j = 3).
     for r in rows:
         assert r.reduced_hz == pytest.approx(r.reference_hz, rel=0.02)
         assert r.full_order_hz == pytest.approx(r.reference_hz, rel=0.02)
+        assert r.notes == ()
     # heavier wheel, lower hop
     assert rows[0].reduced_hz > rows[1].reduced_hz > rows[2].reduced_hz
 
@@ -37,3 +51,35 @@ def test_reduced_pole_matches_reference(rows):
 def test_format(rows):
     text = format_wheel_hop_table(rows)
     assert "eq.(27)" in text and "33.75" in text and len(text.splitlines()) == 5
+
+
+@pytest.mark.parametrize("wheel", ["FL", "RR"])
+def test_exact_hop_of_decoupled_body(wheel):
+    """Separate sprung masses: G_ii is a classic quarter car whose hop pole is known exactly.
+
+    Every column of the table (full-order poles, G_red of order 6, eq. 27) is checked
+    against the eigenvalues of that quarter car's second-order system at each mass.
+    """
+    car = paper_baseline()
+    m_s = 137.0
+    rows = wheel_hop_table(qc.decoupled_body_model(car, m_s), car, wheel=wheel)
+    axle = "front" if wheel == "FL" else "rear"
+    base = getattr(car.unsprung.mass_kg, axle)
+    assert [r.unsprung_mass_kg for r in rows] == pytest.approx([0.75 * base, base, 1.25 * base])
+    for r in rows:
+        q = QuarterCar.from_car(r.car, wheel, sprung_mass_kg=m_s)
+        assert q.unsprung_mass_kg == pytest.approx(r.unsprung_mass_kg, rel=1e-15)
+        hop_hz = abs(qc.exact_modes(q)[1]) / (2 * np.pi)
+        # full order: eig of the chain's state matrix, round-off only
+        assert r.full_order_hz == pytest.approx(hop_hz, rel=1e-9)
+        # order 6 >= the 4 states observable and controllable from corner i: the balanced
+        # truncation discards only zero Hankel values, so the hop pole is kept to round-off
+        # (amplified by the Lyapunov solves' conditioning, ~1e-12 measured)
+        assert r.reduced_hz == pytest.approx(hop_hz, rel=1e-8)
+        kt = getattr(r.car.unsprung.tyre_stiffness_N_per_m, axle)
+        ks = getattr(r.car.suspension.stiffness_N_per_m, axle)
+        assert r.eq27_hz == pytest.approx(
+            math.sqrt((kt + ks) / r.unsprung_mass_kg) / (2 * math.pi), rel=1e-12
+        )
+        assert r.notes == ()
+        assert math.isnan(r.reference_hz)
