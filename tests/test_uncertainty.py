@@ -1,0 +1,299 @@
+"""gqcar.uncertainty: covariance of the modal model and its propagation through the chain.
+
+Independent expected values:
+
+* the derivative of G: ``jax.jacfwd`` of the traceable chain against the closed-form
+  differential, and central finite differences of :func:`gqcar.chain.chain_frequency_response`
+  / :func:`gqcar.chain.ground_to_body` / :func:`gqcar.build.build` on perturbed models;
+* the covariance: the standard errors of sigma and omega that :mod:`expfit` computes
+  (variable projection, its own Jacobian) for the same fit;
+* the whole: a 200-draw Monte Carlo of refits (Gauss-Newton from the truth on noisy
+  data of a known pole-residue model), whose spread of |G_11| at the hop and of the
+  hop frequency must match the predicted standard errors within 25 %.  The
+  standard deviation of N = 200 draws has a relative standard error of
+  1/sqrt(2N) = 5 %, so 25 % is five of those.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gqcar import uncertainty as U
+from gqcar.build import build
+from gqcar.chain import chain_frequency_response, ground_to_body
+from gqcar.params import paper_baseline
+from gqcar.plan import reference_model
+
+
+def modal_model(theta: np.ndarray, n_pairs: int, like):
+    """A :class:`gqcar.modal.ModalModel` with parameters ``theta`` (either constructor form)."""
+    from gqcar.modal import ModalModel
+
+    sigma, omega, r, D = (np.asarray(a) for a in U.unpack(np.asarray(theta), n_pairs))
+    try:
+        return ModalModel(
+            sigma=sigma,
+            omega=omega,
+            residues_m_per_N=r,
+            static_compliance_m_per_N=D,
+        )
+    except TypeError:  # step-basis form: R0 = D - sum Re w, sin = -Im w, cos = Re w, w = 2r/p
+        w = 2.0 * r / (-sigma + 1j * omega)[None, None, :]
+        coef = np.empty((4, 4, 2 * n_pairs + 1))
+        coef[:, :, 0] = D - w.real.sum(axis=2)
+        coef[:, :, 1::2] = -w.imag
+        coef[:, :, 2::2] = w.real
+        return ModalModel(
+            sigma=sigma,
+            omega=omega,
+            coefficients_m_per_N=coef,
+            zero_initial_displacement=bool(np.all(D == 0)),
+            zero_initial_velocity=True,
+        )
+
+
+@pytest.fixture(scope="module")
+def truth():
+    """The reference vehicle's four modes below 30 Hz (exact residues), x'(0) = 0 imposed."""
+    m = reference_model()
+    r = m.residues_m_per_N.copy()
+    # put the truth on the constraint surface sum_k Re r = 0 (the fitted model class)
+    r.real[:, :, -1] -= r.real.sum(axis=2)
+    theta = U.pack(m.sigma, m.omega, r, np.zeros((4, 4)))
+    return theta, m.n_pairs, modal_model(theta, m.n_pairs, None)
+
+
+@pytest.fixture(scope="module")
+def car():
+    return paper_baseline()
+
+
+def _tests(rate=50.0, duration=1.5, force=1000.0, corners=("FL", "FR", "RL", "RR")):
+    t = np.arange(int(round(duration * rate)) + 1) / rate
+    return [(c, t, np.full(t.size, force)) for c in corners]
+
+
+def test_layout_roundtrip_and_step_form(truth):
+    theta, j, model = truth
+    sig, om, r, D = U.modal_arrays(model)
+    np.testing.assert_allclose(U.pack(sig, om, r, D), theta, rtol=1e-12, atol=1e-18)
+    lay = U.ModelLayout(j)
+    assert lay.size == theta.size
+    assert theta[lay.re(1, 2, 3)] == pytest.approx(r[1, 2, 3].real)
+    assert theta[lay.im(3, 0, 1)] == pytest.approx(r[3, 0, 1].imag)
+
+
+def test_structure_ties_and_constraint():
+    st = U.fit_structure(3, ("FL", "RL"), lateral_symmetry=True)
+    assert len(st.groups) == 6  # symmetric 4x4 with mirror symmetry: 6 distinct responses
+    st4 = U.fit_structure(3, ("FL", "FR", "RL", "RR"))
+    assert len(st4.groups) == 10  # reciprocity alone: a symmetric 4x4
+    T = st4.expansion()
+    phi = np.random.default_rng(0).normal(size=st4.size)
+    sig, om, r, D = (np.asarray(a) for a in U.unpack(T @ phi, 3))
+    np.testing.assert_allclose(r, np.transpose(r, (1, 0, 2)), atol=0)  # reciprocity
+    np.testing.assert_allclose(r.real.sum(axis=2), 0.0, atol=1e-12)  # x'(0) = 0
+    assert np.all(D == 0)
+    with pytest.raises(ValueError, match="no test records"):
+        U.fit_structure(3, ("FL",), reciprocity=True)
+
+
+def test_chain_differential_matches_autodiff_and_chain_module(truth, car):
+    import jax
+    import jax.numpy as jnp
+
+    from expfit import numerics
+
+    theta, j, model = truth
+    s = 2j * np.pi * np.geomspace(0.3, 60, 25)
+    L = np.random.default_rng(1).normal(size=(theta.size, 3)) * np.abs(theta)[:, None] * 1e-3
+    G, dG = U.chain_tangents(theta, j, car, s, L)
+    # the pointwise chain of gqcar.chain (an independent implementation of eq. 16-25)
+    np.testing.assert_allclose(G, chain_frequency_response(model, car, s), rtol=1e-9)
+    with numerics():
+        J = np.asarray(jax.jacfwd(U.chain_jnp)(jnp.asarray(theta), j, U._car_arrays(car), s))
+    np.testing.assert_allclose(dG, J @ L, rtol=1e-8, atol=1e-12 * np.max(np.abs(dG)))
+
+
+def test_propagate_against_finite_differences(truth, car):
+    """Rank-one covariance d d^T: the predicted std of f is |grad f . d|, to compare with
+    central differences of the chain, of the state matrix of gqcar.chain and of build()."""
+    theta, j, model = truth
+    rng = np.random.default_rng(2)
+    d = rng.normal(size=theta.size) * np.abs(theta) * 2e-3
+    # keep the perturbation in the fitted model class: x'(0) = 0 and D = 0
+    st = U.fit_structure(j, ("FL", "FR", "RL", "RR"))
+    T = st.expansion()
+    d = T @ np.linalg.lstsq(T, d, rcond=None)[0]
+    f = np.array([1.0, 2.1, 5.0, 11.0, 12.4, 14.0])
+    unc = U.propagate(model, np.outer(d, d), car, "FL", f, order=6)
+    h = 1e-3
+    mp, mm = modal_model(theta + h * d, j, None), modal_model(theta - h * d, j, None)
+    s = 2j * np.pi * np.concatenate([[0.0], f])
+    gp = chain_frequency_response(mp, car, s)[:, 0, 0]
+    gm = chain_frequency_response(mm, car, s)[:, 0, 0]
+    fd_abs = np.abs((np.abs(gp) - np.abs(gm)) / (2 * h))
+    np.testing.assert_allclose(unc.G_abs_std, fd_abs[1:], rtol=1e-4)
+    assert unc.dc_gain_std == pytest.approx(abs((gp[0] - gm[0]).real / (2 * h)), rel=1e-4)
+    fd_phase = np.abs(np.angle(gp[1:] / gm[1:]) / (2 * h))
+    np.testing.assert_allclose(unc.G_phase_std_rad, fd_phase, rtol=1e-4)
+
+    # full-order hop pole: eigenvalues of gqcar.chain's own state space
+    hop0 = unc.wheel_hop_full
+    lam = [np.linalg.eigvals(ground_to_body(m, car).A) for m in (mp, mm)]
+    p0 = hop0.frequency_hz * 2 * np.pi
+    near = [x[np.argmin(np.abs(np.abs(x) - p0) + 1e3 * (x.imag <= 0))] for x in lam]
+    fd_hop = abs(abs(near[0]) - abs(near[1])) / (2 * h) / (2 * np.pi)
+    assert hop0.frequency_hz_std == pytest.approx(fd_hop, rel=1e-3)
+
+    # reduced model: build() of the perturbed models (its own realisation and reduction)
+    bp, bm = build(mp, car), build(mm, car)
+    fd_red = abs(bp.wheel_hop_hz - bm.wheel_hop_hz) / (2 * h)
+    # the module differences at 0.05 sd, this test at 1e-3: agreement to second order
+    assert unc.wheel_hop.frequency_hz_std == pytest.approx(fd_red, rel=2e-2)
+    assert unc.wheel_hop.frequency_hz == pytest.approx(build(model, car).wheel_hop_hz, rel=1e-9)
+
+
+def test_fisher_matches_expfit_standard_errors(car):
+    """The Gauss-Newton covariance of the full Jacobian (this module) against expfit's
+    variable-projection standard errors of sigma and omega, on one fit of the reference."""
+    from gqcar.identify import fit_step_tests
+    from gqcar.reference import fox_like, with_noise
+
+    veh = fox_like()
+    tests = with_noise(veh.step_tests(corners=("FL", "RL")), displacement_noise_m=2e-5, seed=3)
+    try:  # x(0) = 0 (no residual compliance): a stable G on this car
+        idf = fit_step_tests(tests, 4, static_term=False)
+    except TypeError:  # a fit_step_tests without the option has x(0) = 0 anyway
+        idf = fit_step_tests(tests, 4)
+    mc = U.model_covariance(idf, source="fisher")
+    s_se, w_se = mc.sigma_omega_std()
+    # identical in exact arithmetic (Golub & Pereyra 1973); the residual variance uses
+    # the same dof; 2 % covers the rounding of two different Jacobians
+    np.testing.assert_allclose(s_se, idf.fit.sigma_se, rtol=0.02)
+    np.testing.assert_allclose(w_se, idf.fit.omega_se, rtol=0.02)
+    if getattr(idf.fit, "covariance_full", None) is not None:
+        # expfit's joint covariance mapped channel -> cell: the same matrix
+        via_fit = U.covariance_from_fit(idf)
+        np.testing.assert_allclose(via_fit.std(), mc.std(), rtol=0.02, atol=1e-30)
+    back = U.ModelCovariance.from_dict(mc.to_dict(), idf.model)
+    sd = np.where(mc.std() > 0, mc.std(), 1.0)
+    # the factor reproduces the matrix to rounding, relative to the standard deviations
+    assert np.max(np.abs(back.covariance - mc.covariance) / np.outer(sd, sd)) < 1e-9
+    unc = U.propagate(idf.model, mc, car, "FL", np.geomspace(0.5, 40, 60), order=6)
+    d = unc.to_dict()
+    for key in ("freq_hz", "G_abs", "G_abs_std", "dc_gain_std", "wheel_hop_hz_std"):
+        assert key in d
+    assert np.all(np.asarray(d["G_abs_std"]) > 0) and d["wheel_hop_hz_std"] > 0
+
+
+def _gauss_newton_draws(theta0, j, st, tests, noise, n_draws, seed):
+    """Refit ``n_draws`` noisy datasets by Gauss-Newton from the truth (nonlinear LS)."""
+    T = st.expansion()
+    phi0 = np.linalg.lstsq(T, theta0, rcond=None)[0]
+    arrs = [(U.corner_index(e), t, u) for e, t, u in tests]
+
+    def model(phi):
+        sig, om, r, D = (np.asarray(a) for a in U.unpack(T @ phi, j))
+        return U._predicted_and_jacobian(sig, om, r, D, arrs)
+
+    y0, _ = model(phi0)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_draws):
+        y = y0 + rng.normal(0.0, noise, y0.shape)
+        phi = phi0.copy()
+        for _ in range(5):
+            pred, J = model(phi)
+            Jp = J @ T
+            scale = np.linalg.norm(Jp, axis=0)
+            step = np.linalg.lstsq(Jp / scale, y - pred, rcond=None)[0] / scale
+            phi = phi + step
+            if np.max(np.abs(step[: 2 * j]) / np.abs(phi[: 2 * j])) < 1e-10:
+                break
+        out.append(T @ phi)
+    return np.array(out)
+
+
+@pytest.mark.timeout(1200)  # 200 refits + 200 builds: ~1-2 min on an idle machine
+def test_monte_carlo_200_draws(truth, car):
+    theta, j, model = truth
+    from expfit import numerics
+
+    tests = _tests(rate=50.0, duration=1.5, corners=("FL", "RL"))
+    st = U.fit_structure(j, ("FL", "RL"), lateral_symmetry=True)
+    noise = 5e-5  # 0.05 mm on a 1000 N step (about 0.1 % of the static deflection)
+    cov = U.fisher_covariance(model, st, tests, noise)
+    f_hop = 12.36
+    unc = U.propagate(model, cov, car, "FL", np.array([f_hop]), order=6)
+    with numerics():
+        draws = _gauss_newton_draws(theta, j, st, tests, noise, 200, seed=7)
+    g_abs, hop_full, hop_red = [], [], []
+    zero = np.zeros((theta.size, 0))
+    for th in draws:
+        G, _ = U.chain_tangents(th, j, car, np.array([2j * np.pi * f_hop]), zero)
+        g_abs.append(abs(G[0, 0, 0]))
+        m = modal_model(th, j, None)
+        hop_red.append(build(m, car).wheel_hop_hz)
+        lam = np.linalg.eigvals(ground_to_body(m, car).A)
+        p0 = unc.wheel_hop_full.frequency_hz * 2 * np.pi
+        hop_full.append(abs(lam[np.argmin(np.abs(np.abs(lam) - p0) + 1e3 * (lam.imag <= 0))]))
+    mc = {
+        "abs_G11_at_hop": np.std(g_abs, ddof=1),
+        "hop_red": np.std(hop_red, ddof=1),
+        "hop_full": np.std(np.array(hop_full) / (2 * np.pi), ddof=1),
+    }
+    pred = {
+        "abs_G11_at_hop": unc.G_abs_std[0],
+        "hop_red": unc.wheel_hop.frequency_hz_std,
+        "hop_full": unc.wheel_hop_full.frequency_hz_std,
+    }
+    for k in ("abs_G11_at_hop", "hop_full"):
+        assert pred[k] == pytest.approx(mc[k], rel=0.25), (k, pred[k], mc[k])
+    # the reduced model's hop: right within 25 %, or flagged as not locally linear
+    ok = pred["hop_red"] == pytest.approx(mc["hop_red"], rel=0.25)
+    assert ok or U.UncertaintyFlag.REDUCED_HOP_NONLINEAR in unc.flags, (pred, mc)
+
+
+def test_supported_range_and_warnings(truth, car):
+    theta, j, model = truth
+    st = U.fit_structure(j, ("FL", "FR", "RL", "RR"))
+    f = np.geomspace(0.2, 60, 200)
+    # 20 Hz sampling: Nyquist 10 Hz, below the 12.4 Hz hop and the 18.5 Hz torsion mode
+    cov = U.fisher_covariance(model, st, _tests(rate=20.0), 1e-6)
+    unc = U.propagate(model, cov, car, "FL", f, order=None)
+    rng = U.supported_range(unc, model, 1 / 20.0, 1.5)
+    assert rng.nyquist_hz == pytest.approx(10.0)
+    assert rng.highest_mode_hz == pytest.approx(
+        np.max(np.hypot(*theta[: 2 * j].reshape(2, j))) / (2 * np.pi)
+    )
+    assert rng.high_limit is U.SupportLimit.NYQUIST and rng.high_hz == pytest.approx(10.0)
+    assert rng.low_hz == pytest.approx(1 / 1.5)
+    warns = U.support_warnings(rng, unc.wheel_hop_full.frequency_hz, [2.1, 18.5])
+    flags = [w.flag for w in warns]
+    assert flags == [U.SupportFlag.HOP_ABOVE, U.SupportFlag.POLE_ABOVE]
+    assert "12.4 Hz is outside 0.667-10 Hz" in warns[0].message
+    # a noisy test: the band is wider than 10 % somewhere below Nyquist and highest mode
+    noisy = U.fisher_covariance(model, st, _tests(rate=100.0), 2e-3)
+    un = U.propagate(model, noisy, car, "FL", f, order=None)
+    rn = U.supported_range(un, model, 0.01, 1.5)
+    width = 2 * 1.959963984540054 * un.G_abs_std / un.G_abs  # the definition, recomputed
+    assert rn.high_limit is U.SupportLimit.BAND_WIDTH
+    k = int(np.searchsorted(f, rn.band_width_hz))
+    assert width[k] > 0.10 and np.all(width[(f >= rn.low_hz) & (f < rn.band_width_hz)] <= 0.10)
+
+
+def test_model_form_indicator(truth, car):
+    theta, j, model = truth
+    st = U.fit_structure(j, ("FL", "FR", "RL", "RR"))
+    f = np.geomspace(0.5, 30, 120)
+    cov = U.fisher_covariance(model, st, _tests(rate=100.0), 1e-5)
+    unc = U.propagate(model, cov, car, "FL", f, order=None)
+    same = U.compare_orders(model, unc, model, car)
+    assert same.max_relative_difference < 1e-12 and same.flag is None
+    shifted = theta.copy()
+    shifted[:j] *= 1.3  # 30 % more damping on every body mode: a different model form
+    other = U.compare_orders(model, unc, modal_model(shifted, j, None), car)
+    assert other.flag is U.SupportFlag.MODEL_FORM and other.max_z > U.MODEL_FORM_Z
+    assert other.max_relative_difference > 0.05
