@@ -138,9 +138,14 @@ def test_static_compliance_model_builds(setup):
     assert r.to_result_json()["model"]["static_compliance"] is True
 
 
-def test_unstable_maxwell_poles_refused(setup):
-    """New damping below the test damping with a static compliance: an unstable real pole."""
-    from gqcar.build import UnstableChainError
+def test_softer_damper_maxwell_artefact_is_residualised(setup, monkeypatch):
+    """New damping below the test damping with a static compliance: the Maxwell pole
+    moves to +1/(|dC| D), far above every mode; build replaces it by its steady state.
+
+    Expected values from the pointwise frequency-domain chain (no state space): exact
+    at DC, and in band within |s|/|pole| of the artefact's share.
+    """
+    import gqcar.build as gb
     from gqcar.params import Axles, Suspension
 
     model, car, _ = setup
@@ -148,11 +153,23 @@ def test_unstable_maxwell_poles_refused(setup):
     soft = car.replace(
         suspension=Suspension(car.suspension.stiffness_N_per_m, Axles(300.0, 760.0))
     )  # front 0.30 < 0.50 N s/mm of the test
-    with pytest.raises(UnstableChainError, match="Maxwell poles") as info:
+    r = build(md, soft)
+    assert len(r.residualized) >= 1 and all(p > 0 for p in r.residualized)
+    assert np.all(r.G.poles().real < 0)
+    slowest_artefact = min(r.residualized)
+    f = np.geomspace(0.1, 25, 40)
+    fd = frequency_domain_g_ii(md, soft, f)
+    err = np.max(np.abs(r.frequency_response(f)["full"] - fd)) / np.max(np.abs(fd))
+    assert err <= 10 * (2 * np.pi * 25) / slowest_artefact
+    assert r.dc_gain == pytest.approx(frequency_domain_g_ii(md, soft, [0.0])[0].real, rel=1e-9)
+    assert r.to_result_json()["residualized_poles_rad_s"] == list(r.residualized)
+    # an unstable pole that is not far above the modes is not an artefact: refused
+    monkeypatch.setattr(gb, "ARTEFACT_POLE_FACTOR", 1e30)
+    with pytest.raises(gb.UnstableChainError, match="Maxwell poles") as info:
         build(md, soft)
     assert np.all(info.value.poles.real > 0)
-    # the same car without a static compliance is fine
-    assert build(model, soft).order == 6
+    # the same car without a static compliance has no such pole
+    assert build(model, soft).residualized == ()
 
 
 @pytest.mark.parametrize(

@@ -30,9 +30,15 @@ above the band, or the paper's unconstrained eq. (1), whose ``x(0) != 0``): H ha
 relative degree zero and the chain realises the Maxwell elements it implies
 exactly (:mod:`gqcar.chain`); G keeps a few fast real poles (the paper's ~1e4
 rad/s), which the reduction discards.  A new damping below the test damping
-makes those poles unstable (the model's compliance stands for modes whose mass
-it does not carry); :func:`build` then raises :class:`UnstableChainError`
-(the frequency-domain chain, :func:`frequency_domain_g_ii`, still works).
+(or a fitted compliance that is not positive definite) makes those poles
+unstable: the compliance stands for modes above the band whose mass it does
+not carry, so the pole is an artefact far above every identified mode.
+:func:`build` residualises such poles (:func:`gqcar.lti.residualize.residualize`:
+their steady state replaces them, DC gain exact, in-band change of order
+``|s| / |pole|``) when they lie above :data:`ARTEFACT_POLE_FACTOR` times the
+fastest identified mode, and says so in :attr:`BuildResult.residualized`;
+any other unstable pole raises :class:`UnstableChainError` (the
+frequency-domain chain, :func:`frequency_domain_g_ii`, still works).
 """
 
 from __future__ import annotations
@@ -46,10 +52,12 @@ from gqcar.chain import chain_frequency_response, ground_to_body, maxwell_poles
 from gqcar.corners import CORNERS, corner_index
 from gqcar.lti.modes import HOP_BAND_HZ, HOP_MAX_DAMPING, Mode, modes_of, real_poles, wheel_hop_mode
 from gqcar.lti.reduction import BalredResult, balred
+from gqcar.lti.residualize import residualize
 from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar
+from gqcar.uncertainty import ModelCovariance, Uncertainty, propagate
 
 FORMAT = "gqcar.Result/1"
 
@@ -77,6 +85,10 @@ def wheel_hop_mode_near(modes: list[Mode], estimate_hz: float) -> Mode:
     """The wheel-hop pair nearest the eq. (27) estimate (:func:`gqcar.lti.modes.wheel_hop_mode`)."""
     return wheel_hop_mode(modes, estimate_hz)
 
+
+ARTEFACT_POLE_FACTOR = 100.0
+"""An unstable real pole of G beyond this multiple of the fastest identified mode
+(|p_k| of the fit) is a Maxwell artefact of the static compliance and is residualised."""
 
 HSV_WARN_RATIO = 0.01
 """A first discarded Hankel singular value above this fraction of the largest is reported."""
@@ -119,6 +131,10 @@ class BuildResult:
     wheel_hop_eq27_hz: float
     quarter_car: QuarterCar
     extra: dict = field(default_factory=dict)
+    residualized: tuple[float, ...] = ()
+    """Unstable Maxwell-artefact poles of G (rad/s) replaced by their steady state."""
+    uncertainty: Uncertainty | None = None
+    """Standard errors from the fit's covariance (:func:`gqcar.uncertainty.propagate`)."""
 
     # ------------------------------------------------------------ shortcuts
     @property
@@ -239,6 +255,8 @@ class BuildResult:
             "wheel_hop_eq27_hz": self.wheel_hop_eq27_hz,
             "full_order": self.full_order,
             "hankel_singular_values": [float(v) for v in self.hsv],
+            "residualized_poles_rad_s": list(self.residualized),
+            "uncertainty": None if self.uncertainty is None else self.uncertainty.to_dict(),
             "warnings": list(self.warnings),
             "quarter_car": {
                 "sprung_mass_kg": qc.sprung_mass_kg,
@@ -287,11 +305,20 @@ class BuildResult:
             lines.append(f"    {m.frequency_hz:8.3f} Hz   zeta {m.damping_ratio:.3f}{tag}")
         for p in self.real_poles:
             lines.append(f"    real pole {p:.4g} rad/s")
+        if self.residualized:
+            lines.append(
+                "  residualised (steady state) unstable Maxwell pole(s) of G at "
+                + ", ".join(f"{p:.3g}" for p in self.residualized)
+                + " rad/s: the static compliance in series with a softer damper "
+                "(far above the identified modes; DC gain unchanged)"
+            )
         lines += [
             f"  wheel hop: {self.wheel_hop_hz:.2f} Hz from the poles of G_red, "
             f"{self.wheel_hop_eq27_hz:.2f} Hz from eq. (27)",
             f"  G_red(s) = {self.tf_text()}",
         ]
+        if self.uncertainty is not None:
+            lines += [f"  {x}" for x in self.uncertainty.summary_lines()]
         lines += [f"  WARNING: {w}" for w in self.warnings]
         return "\n".join(lines)
 
@@ -339,6 +366,8 @@ def build(
     wheel: str = "FL",
     method: str = "matchdc",
     proper: str = "keep",
+    covariance: ModelCovariance | None = None,
+    uncertainty_grid_hz: np.ndarray | None = None,
 ) -> BuildResult:
     """The chain H -> Hf -> Hn -> G (eq. 6-25) and the balanced reduction of G_ii (section 8).
 
@@ -349,6 +378,9 @@ def build(
         wheel: corner i of G_ii.
         method: ``"matchdc"`` (singular perturbation, DC gain exact) or ``"truncate"``.
         proper: ``"keep"`` (default) or ``"drop"`` the reduced feedthrough (module docstring).
+        covariance: the fit's parameter covariance (MODEL.json ``covariance``); with it
+            the result carries :attr:`BuildResult.uncertainty` on ``uncertainty_grid_hz``
+            (default :func:`gqcar.uncertainty.default_frequency_grid`).
 
     Raises:
         ValueError: unknown wheel/method/proper, order out of range.
@@ -363,6 +395,13 @@ def build(
     i = corner_index(wheel)
     G = ground_to_body(model, car)
     p_all = G.poles()
+    fastest_mode = float(np.max(np.hypot(model.sigma, model.omega)))
+    artefact = (p_all.real > 0.0) & (np.abs(p_all) > ARTEFACT_POLE_FACTOR * fastest_mode)
+    residualized: tuple[float, ...] = ()
+    if np.any(artefact):
+        residualized = tuple(float(p.real) for p in np.sort_complex(p_all[artefact]))
+        G = residualize(G, artefact)
+        p_all = G.poles()
     if np.any(p_all.real >= 0.0):
         bad = p_all[p_all.real >= 0.0]
         fast = maxwell_poles(model, car)
@@ -401,6 +440,21 @@ def build(
         wheel_hop_mode=wheel_hop_mode_near(modes, eq27),
         wheel_hop_eq27_hz=eq27,
         quarter_car=qc,
+        residualized=residualized,
+        uncertainty=(
+            None
+            if covariance is None
+            else propagate(
+                model,
+                covariance,
+                car,
+                wheel,
+                uncertainty_grid_hz,
+                order=int(order),
+                method=method,
+                proper=proper,
+            )
+        ),
     )
 
 

@@ -21,7 +21,7 @@ import warnings
 
 from gqcar.errors import InputError
 
-COMMANDS = ("fit", "simulate", "build", "demo", "study", "tables", "ride")
+COMMANDS = ("fit", "simulate", "build", "demo", "study", "tables", "ride", "plan")
 
 _SPHINX_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`~?([^`<]*?)(?:\s*<[^>]*>)?`")
 _LITERAL = re.compile(r"``([^`]*)``")

@@ -26,7 +26,7 @@ from pathlib import Path
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
 from gqcar.io.car_toml import REDUCTION_METHODS
-from gqcar.io.model_json import read_model
+from gqcar.io.model_json import read_model, read_model_with_covariance
 
 __all__ = ["METHODS", "check_output_dir", "check_output_file", "read_model", "run", "settings"]
 
@@ -132,7 +132,7 @@ def run(args) -> int:
 
     car = read_car(args.car)  # first: it never needs the numerical code
     order, wheel, method = settings(args, car)
-    model = read_model(args.model)
+    model, covariance = read_model_with_covariance(args.model)
     out = check_output_file(args.output)
     plot_dir = None if args.plot is None else check_output_dir(args.plot)
     check_static_compliance(model, car, str(args.model))
@@ -143,7 +143,15 @@ def run(args) -> int:
     from gqcar.io.atomic import atomic_write_text
 
     try:
-        result = build(model, car, order=order, wheel=wheel, method=method, proper=args.proper)
+        result = build(
+            model,
+            car,
+            order=order,
+            wheel=wheel,
+            method=method,
+            proper=args.proper,
+            covariance=covariance,
+        )
     except InputError:
         raise
     except ValueError as e:  # the data cannot carry this chain / reduction

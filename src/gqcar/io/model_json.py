@@ -102,6 +102,39 @@ def read_model(path: str | os.PathLike):
     Raises:
         InputError: any problem with the file (module docstring), one line.
     """
+    return _model_from_doc(str(path), _read_doc(path))
+
+
+def read_model_with_covariance(path: str | os.PathLike):
+    """``(ModalModel, ModelCovariance | None)``: the model and the fit's parameter covariance.
+
+    The covariance (key ``covariance``, written by ``gqcar fit``) is what
+    ``gqcar build`` propagates to the standard errors of G; a MODEL.json without
+    it (older files, hand-made models) gives None.
+
+    Raises:
+        InputError: any problem with the file, one line naming it and the key.
+    """
+    name = str(path)
+    doc = _read_doc(path)
+    model = _model_from_doc(name, doc)
+    if doc.get("covariance") is None:
+        return model, None
+    from gqcar.uncertainty import ModelCovariance
+
+    try:
+        return model, ModelCovariance.from_dict(doc["covariance"], model, source=name)
+    except InputError:
+        raise
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError) as e:
+        msg = " ".join(str(e).split()) or type(e).__name__
+        if msg.startswith(name):
+            raise InputError(msg) from None
+        raise _fail(name, f"covariance: {msg}") from None
+
+
+def _read_doc(path: str | os.PathLike) -> dict:
+    """The checked JSON object of a MODEL.json (module docstring)."""
     name = str(path)
     p = Path(path)
     try:
@@ -154,6 +187,10 @@ def read_model(path: str | os.PathLike):
                     f"{key}[{k}] = {x:.3g} {unit}: beyond {MAX_RATE:g} {unit} (a time scale under "
                     "a microsecond) is no vehicle mode; refit with gqcar fit (fewer pairs)",
                 )
+    return doc
+
+
+def _model_from_doc(name: str, doc: dict):
     from gqcar.modal import ModalModel
 
     try:

@@ -109,19 +109,32 @@ def _variants_figure(freq_hz, responses, t, steps, title):
 
 
 def plot_reduction(result, path, f_hz=F_HZ, t_s=T_S) -> Path:
-    """Figure 11: G_red (solid) against the full-order G_ii (dashed), Bode and step."""
+    """Figure 11: G_red (solid) against the full-order G_ii (dashed), Bode and step.
+
+    With :attr:`BuildResult.uncertainty` the magnitude plot carries the 95 % band
+    of the full-order |G_ii| from the fit's covariance (on the uncertainty's grid).
+    """
     fr = result.frequency_response(f_hz)
     st = result.step_response(t_s)
     red = f"G_red, order {result.order} ({result.reduction.method}, {result.reduction.proper})"
     full = f"{_gname(result)}, full order {result.full_order}"
-    return plot_variants(
-        f_hz,
-        {red: fr["reduced"], full: fr["full"]},
-        t_s,
-        {red: st["reduced"], full: st["full"]},
-        path,
-        f"Figure 11: reduced vs full {_gname(result)}",
-    )
+    with style.rc_context():
+        fig = _variants_figure(
+            f_hz,
+            {red: fr["reduced"], full: fr["full"]},
+            t_s,
+            {red: st["reduced"], full: st["full"]},
+            f"Figure 11: reduced vs full {_gname(result)}",
+        )
+        unc = getattr(result, "uncertainty", None)
+        if unc is not None:
+            lo, hi = unc.band()
+            ax_mag = fig.axes[0]
+            ax_mag.fill_between(
+                np.asarray(unc.freq_hz, float), lo, hi, alpha=0.25, lw=0, label="95 % band (fit)"
+            )
+            ax_mag.legend(loc="lower left", fontsize="small")
+        return _save(fig, path)
 
 
 def plot_quarter_car(result, path, reference=None, f_hz=F_HZ, t_s=T_S) -> Path:
