@@ -29,7 +29,8 @@ def test_fit_writes_model(fitted, capsys):
     assert rc == 0
     d = json.loads(out.read_text())
     m = ModalModel.from_dict(d)
-    assert m.n_pairs == 3 and not m.zero_initial_velocity
+    assert m.n_pairs == 3 and not m.zero_initial_velocity and m.has_static_compliance
+    assert d["constraints"]["reciprocity"] is False and d["constraints"]["tie_groups"] == []
     ref = fox_like().modes()[:3]
     np.testing.assert_allclose(d["omega"], [x.omega_rad_s for x in ref], rtol=0.01)
     np.testing.assert_allclose(d["sigma"], [x.sigma_per_s for x in ref], rtol=0.01)
@@ -89,7 +90,7 @@ def test_simulate_half_round_trip(tmp_path, capsys):
     from gqcar.io.steptest_csv import read_step_tests
 
     tests = read_step_tests(d)
-    assert tests.is_half and tests["RL"].force_N == pytest.approx(950.0)
+    assert tests.is_half and tests["RL"].step_force_N == pytest.approx(950.0)
     exact = fox_like().step_tests(corners=("FL", "RL"))
     np.testing.assert_allclose(
         tests["RL"].displacement_m * 1000 / 950, exact["RL"].displacement_m, atol=1e-12
@@ -97,4 +98,40 @@ def test_simulate_half_round_trip(tmp_path, capsys):
     assert main(["simulate", "--offsets", "1,2", "-o", str(tmp_path / "x")]) == 2
     assert "--offsets" in capsys.readouterr().err
     assert main(["simulate", "--dt", "-1", "-o", str(tmp_path / "x")]) == 2
+    assert not (tmp_path / "x").exists()
+
+
+def test_fit_input_option_recorded(tmp_path, capsys):
+    out = tmp_path / "m.json"
+    argv = ["fit", *FOX, "--pairs", "3", "--input", "step", "-o", str(out)]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "input: step" in text and "ideal step of the nominal force: FL, FR, RL, RR" in text
+    d = json.loads(out.read_text())
+    assert d["input_model"]["option"] == "step"
+    assert d["tests"]["FL"]["input_model"] == "step"
+    assert d["tests"]["FL"]["force"]["rise_time_s"] == 0.0
+    assert main(["fit", *FOX, "--input", "ideal", "-o", str(tmp_path / "x.json")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--input" in err and "measured, step" in err and len(err.splitlines()) == 1
+
+
+def test_simulate_actuator_force(tmp_path, capsys):
+    from gqcar.io.steptest_csv import read_step_tests
+    from gqcar.reference import ActuatorForce
+
+    d = tmp_path / "hyd"
+    argv = ["simulate", "--corners", "FL,RL", "--dt", "0.005", "--duration", "1"]
+    argv += ["--rise-time", "0.015", "--overshoot", "8", "--sag", "2", "--pretrigger", "0.05"]
+    assert main([*argv, "-o", str(d)]) == 0
+    tests = read_step_tests(d)
+    exact = fox_like().step_tests(
+        dt_s=0.005, duration_s=1.0, corners=("FL", "RL"), actuator=ActuatorForce(0.015, 0.08, 0.02)
+    )
+    np.testing.assert_allclose(tests["RL"].force_N, exact["RL"].force_N, atol=1e-9)
+    np.testing.assert_allclose(tests["RL"].displacement_m, exact["RL"].displacement_m, atol=1e-12)
+    assert main(["simulate", "--overshoot", "5", "-o", str(tmp_path / "x")]) == 2
+    assert "--overshoot" in capsys.readouterr().err
+    assert main(["simulate", "--sag", "-1", "-o", str(tmp_path / "x")]) == 2
+    assert "--sag" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()

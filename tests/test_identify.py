@@ -1,4 +1,4 @@
-"""gqcar.identify on the reference vehicle (issue 3, section 5).
+"""gqcar.identify on the reference vehicle (section 5; ideal-step data, see test_recordings).
 
 Fits are module-scoped and reuse shapes: each new expfit problem shape costs a JIT compile.
 """
@@ -72,17 +72,21 @@ def _rel(ident, ref_modes):
 def test_paper_setting_within_one_percent(fox_j3, ref_modes):
     es, ew = _rel(fox_j3, ref_modes)
     assert np.all(es < 0.01) and np.all(ew < 0.01), (es, ew)
-    assert not fox_j3.notes
+    assert not any("imposed" in n for n in fox_j3.notes)
 
 
-def test_default_auto_constrained_within_one_percent(fox_auto, ref_modes):
+def test_default_auto_within_one_percent(fox, fox_auto, ref_modes):
     es, ew = _rel(fox_auto, ref_modes)
     assert np.all(es < 0.01) and np.all(ew < 0.01), (es, ew)
     assert fox_auto.fit.n_pairs >= 4  # the 18.5 Hz frame torsion mode is in the model
     assert np.any(np.abs(fox_auto.fit.omega - 116.14) < 1.0)
     c = fox_auto.constraints
-    assert c["zero_initial_displacement"] and c["zero_initial_velocity"] and c["reciprocity"]
-    assert fox_auto.model.zero_initial_displacement and fox_auto.model.zero_initial_velocity
+    assert c["static_term"] and not c["zero_initial_velocity"] and c["reciprocity"]
+    assert c["input"] == "measured" and fox_auto.input_models == dict.fromkeys(fox.excited, "step")
+    # the residual compliance: symmetric (reciprocity ties it like the residues)
+    D = fox_auto.model.static_compliance_m_per_N
+    assert fox_auto.model.has_static_compliance
+    np.testing.assert_array_equal(D, D.T)
 
 
 def test_rig_paper_setting_within_three_se(rig_j3, ref_modes):
@@ -135,13 +139,28 @@ def test_report(fox_auto, rig_auto):
     text = fox_auto.report()
     assert "sigma" in text and "zeta" in text and "NRMSE" in text and "<- chosen" in text
     assert "RR" in text.splitlines()[-1] or "WARNING" in text or "solver" in text
-    assert rig_auto.tests["FL"].force_N == pytest.approx(985.0, abs=0.5)
+    assert rig_auto.tests["FL"].step_force_N == pytest.approx(985.0, abs=0.5)
+    assert "input: measured" in rig_auto.report()
 
 
 def test_low_order_constrained_note(fox):
-    ident = fit_step_tests(fox, 3)
-    assert ident.notes and "x(0)=0" in ident.notes[0]
+    ident = fit_step_tests(fox, 3, zero_initial_velocity=True)
+    assert ident.notes and "x'(0)=0" in ident.notes[0]
     assert "NOTE" in ident.report()
+
+
+def test_no_constraints_unties_channels(fox, fox_j3):
+    free = fit_step_tests(fox, 3, constraints=False, reciprocity=False)
+    assert not free.constraints["reciprocity"] and not free.constraints["tie_groups"]
+    # the reference car is reciprocal: untied channels agree with the tied fit's poles
+    np.testing.assert_allclose(free.fit.omega, fox_j3.fit.omega, rtol=2e-3)
+
+
+def test_bad_input_model(fox):
+    with pytest.raises(ValueError, match="input must be one of measured, step"):
+        fit_step_tests(fox, 3, input="ideal")
+    with pytest.raises(ValueError, match="contradicts static_term"):
+        fit_step_tests(fox, 3, zero_initial_displacement=True, static_term=True)
 
 
 def test_bad_order(fox):

@@ -304,7 +304,7 @@ def test_step_tests_are_exact_samples(fox):
     assert err < 1e-10, err
     # reciprocity in the time domain: response at j to a step at i equals i to j
     np.testing.assert_allclose(Y, np.swapaxes(Y, 1, 2), atol=1e-10 * scale)
-    assert tests["FL"].force_N == 1000.0
+    assert np.all(tests["FL"].force_N == 1000.0) and tests["FL"].step_force_N == 1000.0
     np.testing.assert_allclose(tests["FL"].displacement_m, 1000.0 * Y[:, :, 0].T, rtol=1e-15)
 
 
@@ -357,3 +357,34 @@ def test_wheel_hop_frequency_is_close_to_quarter_car_estimate(fox, car):
         assert 0.95 * eq27 < f < 1.01 * eq27, (corner, f, eq27)
     hop = [m for m in fox.full_car_modes(car) if m.kind == "wheel hop"]
     assert len(hop) == 4
+
+
+# --------------------------------------------------------------------------- rig forces
+
+
+def test_soft_frame_puts_torsion_at_the_wheel_hop(fox):
+    from gqcar.reference import soft_frame_like
+
+    soft = soft_frame_like(12.0)
+    torsion = next(m for m in soft.modes() if m.kind == "frame torsion")
+    assert torsion.frequency_hz == pytest.approx(12.0, rel=1e-4)
+    # one stiffness factor: the body modes barely move, the frame keeps its damping ratios
+    body, body0 = soft.modes()[:3], fox.modes()[:3]
+    for a, b in zip(body, body0, strict=True):
+        assert a.kind == b.kind and a.frequency_hz == pytest.approx(b.frequency_hz, rel=0.02)
+    assert 0.3 < soft.frame_stiffness_scale < 0.6  # (12 / 18.5)^2 = 0.42 for a bare frame
+
+
+def test_with_noise_is_measurement_noise_only(fox):
+    from gqcar.reference import ActuatorForce, with_noise
+
+    clean = fox.step_tests(dt_s=0.01, duration_s=1.0, actuator=ActuatorForce(0.01, 0.05, 0.02))
+    noisy = with_noise(clean, displacement_noise_m=1e-5, force_noise_N=3.0, seed=4)
+    for c in CORNERS:
+        df = noisy[c].force_N - clean[c].force_N
+        dx = noisy[c].displacement_m - clean[c].displacement_m
+        # sample std of 101 (404) normal draws: within 25 % of the given value
+        assert np.std(df) == pytest.approx(3.0, rel=0.25)
+        assert np.std(dx) == pytest.approx(1e-5, rel=0.15)
+    again = with_noise(clean, displacement_noise_m=1e-5, force_noise_N=3.0, seed=4)
+    np.testing.assert_array_equal(again["RR"].force_N, noisy["RR"].force_N)

@@ -1,56 +1,56 @@
-"""Step tests -> shared-pole exponential fit -> :class:`~gqcar.modal.ModalModel` (sections 4-5, 9).
+"""Step tests -> shared-pole fit to the measured force -> :class:`~gqcar.modal.ModalModel`.
 
 :func:`fit_step_tests` is the bridge between the car's data and :mod:`expfit`,
-which knows nothing of cars.  Each (test, point) pair is one channel, the
-displacement of ``point`` per newton of step force at ``test`` (eq. 1); all
-channels share ``(sigma_k, omega_k)`` (eq. 5).  Tests on the same time grid
-form one expfit block (one basis ``Q`` of eq. 4); tests on different grids are
-separate blocks that still share the poles.
+which knows nothing of cars (sections 4-5, 9 of "A generalized quarter car
+modelling approach with frame flexibility and other nonlocal effects").  Each
+(test, point) pair is one channel: the displacement of ``point`` per newton of
+the nominal step force of test ``e``; all channels share the poles
+``p_k = -sigma_k + i omega_k`` (eq. 5).
 
-Physical constraints (on by default, ``constraints=True``):
+Model of one channel (``input="measured"``, the default)::
 
-* ``x(0) = 0`` and ``x'(0) = 0`` on every channel: a step *force* on a
-  mechanical system (eq. 8) moves no point instantly and gives it no initial
-  velocity, so its receptance H(s) has relative degree two (see
-  :mod:`gqcar.receptance`);
-* reciprocity ``H_ij = H_ji`` (eq. 11): channel (test i, point j) and
-  channel (test j, point i) share one coefficient row;
+    x_ep(t) = sum_k 2 Re(r_epk g_k(t)) + D_ep f_e(t) / F_e
+
+with ``f_e`` the recorded force history of test ``e`` (its nominal step ``F_e``),
+``g_k`` the exact response of ``1/(s - p_k)`` to ``f_e / F_e`` taken linear
+between samples (first-order hold), ``g_k(0) = 0``.  Each test is one expfit
+block (it has its own force history).  A test whose force is an ideal step
+(constant to within its noise from the first sample,
+:attr:`gqcar.steptests.StepTest.is_ideal_step`) is fitted to the ideal step
+instead of its noisy record: feeding the force noise into the regressor only
+adds errors in the variables.  ``input="step"`` treats every force as an ideal
+step of size ``F_e`` (the paper's model, eq. 1); tests on one time grid then
+share one block.
+
+Terms and ties:
+
+* **residual compliance** ``D`` (``static_term=True``, default): a static,
+  symmetric compliance standing for every mode above the fitted band, so that
+  ``H(s) = sum of modes + D``.  It replaces the old ``x(0) = 0`` on a truncated
+  modal sum (which biased the kept pairs).  For an ideal step it is exactly the
+  free constant of eq. (1).  ``static_term=False`` gives ``x(0) = 0`` by
+  construction (``g_k(0) = 0``);
+* **x'(0) = 0** (``zero_initial_velocity``): ``sum_k Re r_k = 0`` per channel,
+  i.e. ``H - D`` of relative degree two.  Off by default
+  (:data:`DEFAULT_ZERO_INITIAL_VELOCITY`): the modes above the band carry part of
+  the initial velocity too, and imposing it on the kept pairs biases them --
+  measured on the reference vehicle in ``data/README.md`` ("Choice of the
+  defaults");
+* **reciprocity** ``H_ij = H_ji`` (eq. 11): channel (test i, point j) and
+  (test j, point i) share one coefficient row (residues and static term),
+  across blocks;
 * FL and RL only (section 9): lateral symmetry and reciprocity tie
   (FL test, point RL) with (RL test, point FL) and (FL test, point RR) with
-  (RL test, point FR); the full 4x4 model follows from
-  :func:`gqcar.receptance.assemble_from_half`.
+  (RL test, point FR); the 4x4 model follows by mirroring.
 
-When to use which -- the truncation trade-off
----------------------------------------------
-Modes left out of the model still contribute to ``x(0)`` and ``x'(0)``.  The
-true step response has both zero only as a sum over *all* modes, so imposing
-both on too few pairs forces the kept pairs to absorb the truncated modes'
-share, which biases their decay rates.  Measured on the reference vehicle
-(:func:`gqcar.reference.fox_like`, noise-free, the paper's T = 0.02 s, 1.5 s;
-relative error of sigma / omega of the three body modes):
+``constraints=False`` drops x'(0) = 0 and x(0) = 0 (the static term stays);
+``reciprocity=False`` fits each recorded channel on its own coefficients.
+``gqcar fit --no-constraints`` is both: every recorded channel on its own
+coefficients, no x'(0) = 0 (for FL+RL input reciprocity and lateral symmetry
+stay: the 4x4 model is built on them); the poles stay shared.  It checks the
+data's reciprocity; it is not a better model.
 
-==========================  ==================  ==================  ==================
-setting                     roll                heave               pitch
-==========================  ==================  ==================  ==================
-j = 3, no constraints       -0.09 % / +0.07 %   +0.65 % / +0.01 %   +0.04 % / -0.01 %
-j = 3, x(0) = x'(0) = 0     +0.22 % / +0.04 %   +1.27 % / +0.06 %   +0.12 % / -0.01 %
-auto (j = 5), constrained   +0.18 % / +0.00 %   +0.12 % / +0.03 %   +0.01 % / +0.00 %
-==========================  ==================  ==================  ==================
-
-(the frame torsion mode at 18.5 Hz is the fourth pair that auto adds; the
-fifth absorbs the 50-55 Hz frame modes aliased at T = 0.02 s).  Hence:
-
-* **default -- automatic order with the constraints**: the order grows until
-  the residual is noise (BIC, :mod:`expfit.order`), so the modes that carry
-  the initial displacement and velocity are in the model and the constraints
-  cost nothing; the identified H(s) is then a proper receptance (relative
-  degree two), which the chain H -> Hn -> G needs;
-* **a fixed low order** (the paper's j = 3, e.g. to reproduce Table 1): use
-  ``constraints=False`` (``--no-constraints``); the constant term and the free
-  initial values absorb what the truncated modes do at t = 0.  With the
-  constraints at a fixed low order the report prints a note.  On the
-  reference car the bias is about 1 %; on a car whose frame modes carry more
-  of the early response it exceeds 10 % (shift of the pitch/roll pair).
+The default order is automatic (BIC over 1..``max_pairs``, :mod:`expfit.order`).
 """
 
 from __future__ import annotations
@@ -67,13 +67,24 @@ from expfit.result import order_selection_lines
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
 from gqcar.modal import ModalModel
-from gqcar.receptance import assemble_from_half
 from gqcar.steptests import StepTests
 
-__all__ = ["Identified", "fit_step_tests", "LOW_ORDER_CONSTRAINED"]
+__all__ = [
+    "DEFAULT_ZERO_INITIAL_VELOCITY",
+    "INPUT_MODELS",
+    "Identified",
+    "LOW_ORDER_CONSTRAINED",
+    "fit_step_tests",
+]
+
+INPUT_MODELS = ("measured", "step")
+"""``input=`` of :func:`fit_step_tests`: the recorded force history, or an ideal step."""
+
+DEFAULT_ZERO_INITIAL_VELOCITY = False
+"""Default of x'(0) = 0 (see the module docstring and ``data/README.md``)."""
 
 LOW_ORDER_CONSTRAINED = 3
-"""A constrained fit with at most this many pairs gets the truncation note in its report."""
+"""A fit with x'(0) = 0 or x(0) = 0 and at most this many pairs gets the truncation note."""
 
 _MIRROR = {"FL": "FR", "FR": "FL", "RL": "RR", "RR": "RL"}
 
@@ -88,7 +99,8 @@ class Identified:
         fit: the expfit result; channel ``c`` is ``channel_labels[c]``.
         tests: the step tests that were fitted.
         channel_labels: ``"FL->RR"`` (test -> point) per fit channel.
-        constraints: the constraints used (x(0), x'(0), reciprocity, symmetry, ties).
+        constraints: the model options used: input, static_term, x(0), x'(0),
+            reciprocity, lateral symmetry, tie groups.
         notes: advice about the constraints/order (also printed by :meth:`report`).
     """
 
@@ -120,6 +132,8 @@ class Identified:
         f = self.fit
         c = self.constraints
         cons = []
+        if c.get("static_term"):
+            cons.append("residual compliance D")
         if c.get("zero_initial_displacement"):
             cons.append("x(0)=0")
         if c.get("zero_initial_velocity"):
@@ -144,6 +158,18 @@ class Identified:
                 f"{f.frequency_hz[k]:>8.4f} ± {f.frequency_hz_se[k]:<6.2g} "
                 f"{f.damping_ratio[k]:>8.4f} ± {f.damping_ratio_se[k]:<6.2g}"
             )
+        lines.append(f"  input: {self.input_description()}")
+        lines.append(
+            "  force per test: step [N], rise 10-90 % [ms], overshoot [%], drift [%], "
+            "noise [N], input model"
+        )
+        for t in self.tests:
+            fs = t.force_stats
+            lines.append(
+                f"    {t.excited:<4} {fs.step_N:>10.2f} {1e3 * fs.rise_time_s:>7.2f} "
+                f"{fs.overshoot_pct:>7.2f} {fs.drift_pct:>7.2f} {fs.noise_N:>8.3g}   "
+                f"{self.input_models[t.excited]}"
+            )
         lines.append("  NRMSE (RMS residual / range) per test (row) and point (column):")
         lines.append("    test " + "".join(f"{p:>10}" for p in CORNERS))
         grid = self.nrmse_grid()
@@ -166,10 +192,29 @@ class Identified:
     def __str__(self) -> str:
         return self.report()
 
+    @property
+    def input_models(self) -> dict[str, str]:
+        """Per test: ``"measured"`` (its force history) or ``"step"`` (an ideal step)."""
+        return dict(self.model.info.get("input_model", {}))
+
+    def input_description(self) -> str:
+        """One line: which input model each test was fitted with."""
+        m = self.input_models
+        parts = []
+        for kind, text in (
+            ("measured", "measured force history (first-order hold)"),
+            ("step", "ideal step of the nominal force"),
+        ):
+            which = [e for e, k in m.items() if k == kind]
+            if which:
+                parts.append(f"{text}: {', '.join(which)}")
+        return f"{self.constraints.get('input', '?')} -- " + "; ".join(parts)
+
     def to_model_json(self) -> dict:
-        """MODEL.json (CONTRACT section 4): :meth:`ModalModel.to_dict` plus the
-        force normalisation, units, fit statistics, order selection, constraints,
-        warnings and sources.  :meth:`ModalModel.from_dict` reads it back."""
+        """MODEL.json (``docs/formats.md``): :meth:`ModalModel.to_dict` plus the
+        force normalisation, the input model and each test's force statistics
+        (rise time, overshoot, drift), units, fit statistics, order selection,
+        constraints, warnings and sources.  :meth:`ModalModel.from_dict` reads it back."""
         f = self.fit
         d = self.model.to_dict()
         per_test: dict = {}
@@ -183,21 +228,34 @@ class Identified:
             "force_N": "N",
             "frequency_hz": "Hz",
             "damping_ratio": "1",
-            "input_displacement": "mm (CSV), fitted in m per N of step force",
+            "input_displacement": "mm (CSV), fitted in m per N of nominal step force",
+            "rise_time_s": "s",
+            "overshoot_pct": "% of the step",
+            "drift_pct": "% of the step over the record",
         }
         d["n_pairs"] = f.n_pairs
-        d["force_N"] = {t.excited: float(t.force_N) for t in self.tests}
+        d["force_N"] = {t.excited: float(t.step_force_N) for t in self.tests}
         d["force_normalisation"] = (
-            "each test's responses are divided by its step force force_N (mean force "
-            "after the step); coefficients are per newton"
+            "each test's responses and force history are divided by its nominal step "
+            "force force_N (median of the settled force); residues and the static "
+            "compliance are per newton"
         )
+        d["input_model"] = {
+            "option": self.constraints.get("input"),
+            "per_test": self.input_models,
+            "description": self.input_description(),
+            "measured": "the recorded force history, linear between samples (first-order hold)",
+            "step": "an ideal step of the nominal force from t = 0",
+        }
         d["tests"] = {
             t.excited: {
                 "source": t.source,
                 "dt_s": t.dt_s,
                 "n_samples": int(t.time_s.size),
                 "duration_s": float(t.time_s[-1]),
-                "force_N": float(t.force_N),
+                "force_N": float(t.step_force_N),
+                "input_model": self.input_models.get(t.excited),
+                "force": _jsonable(t.force_stats.to_dict()),
             }
             for t in self.tests
         }
@@ -279,28 +337,57 @@ def _check_order(n_pairs) -> int | str:
     return int(n_pairs)
 
 
+def _full_from_half(rows: dict[str, np.ndarray]) -> np.ndarray:
+    """The 4x4 [excited, point, ...] array from the FL and RL rows (section 9).
+
+    Lateral symmetry and reciprocity, exactly as the paper's Matlab code
+    (``H1`` = FL test, ``H3`` = RL test as columns of H): column H2 mirrors H1,
+    H3 takes its FL, FR entries from the FL test's RL, RR channels, H4 mirrors H3.
+    """
+    fl, rl = rows["FL"], rows["RL"]
+    out = np.empty((4, *fl.shape), dtype=fl.dtype)
+    out[0] = fl
+    out[1] = fl[_FR]
+    out[2] = np.stack([fl[2], fl[3], rl[2], rl[3]])
+    out[3] = out[2][_FR]
+    return out
+
+
+_FR = [1, 0, 3, 2]  # lateral mirror of the points: FL<->FR, RL<->RR
+
+
 def fit_step_tests(
     tests: StepTests,
     n_pairs: int | str = "auto",
     *,
+    input: str = "measured",
+    static_term: bool | None = None,
+    zero_initial_velocity: bool | None = None,
     constraints: bool = True,
     zero_initial_displacement: bool | None = None,
-    zero_initial_velocity: bool | None = None,
     reciprocity: bool = True,
     lateral_symmetry: bool | None = None,
     max_pairs: int = 8,
 ) -> Identified:
-    """Fit shared decay rates and frequencies to step tests (eq. 1-5) and build H's model.
+    """Fit shared poles, residues and a residual compliance to step tests (eq. 1-5, 11).
 
     Args:
         tests: four tests (FL, FR, RL, RR) or FL and RL only.
-        n_pairs: number j of pairs, or ``"auto"`` (default; BIC, see
-            :mod:`expfit.order`), which is the recommended setting with the
-            constraints (module docstring).
-        constraints: default for both ``zero_initial_*`` flags.
-        zero_initial_displacement, zero_initial_velocity: x(0) = 0 / x'(0) = 0
-            on every channel (None: ``constraints``).
-        reciprocity: tie H_ij = H_ji (eq. 11) where both tests exist.
+        n_pairs: number j of pairs, or ``"auto"`` (default; BIC, :mod:`expfit.order`).
+        input: ``"measured"`` (default): each test's recorded force history is the
+            input (an ideal-step test is fitted to the ideal step); ``"step"``:
+            every force is taken as an ideal step of its nominal size.
+        static_term: the residual compliance D (default True; with
+            ``zero_initial_displacement=True`` False).
+        zero_initial_velocity: x'(0) = 0, i.e. ``sum_k Re r_k = 0`` per channel
+            (default :data:`DEFAULT_ZERO_INITIAL_VELOCITY`; with
+            ``constraints=False`` False).
+        constraints: False: no x'(0) = 0 and no x(0) = 0 (the static term on);
+            the paper's unconstrained model at a fixed order.
+        zero_initial_displacement: True: no static term, x(0) = 0 by construction
+            (the model of earlier versions with ``constraints=True``).
+        reciprocity: tie H_ij = H_ji (eq. 11) where both tests exist (always for
+            FL+RL, whose 4x4 model rests on it).
         lateral_symmetry: tie mirrored channels (FL<->FR, RL<->RR).  None: only
             for FL+RL input, where it is required to build the 4x4 model.
         max_pairs: largest order tried by ``"auto"``.
@@ -309,13 +396,28 @@ def fit_step_tests(
         :class:`Identified`.
 
     Raises:
-        InputError: bad order, or a test set that is neither four tests nor FL+RL.
+        InputError: bad order or input model, contradicting options, or a test set
+            that is neither four tests nor FL+RL.
     """
     n_pairs = _check_order(n_pairs)
-    zd = constraints if zero_initial_displacement is None else bool(zero_initial_displacement)
-    zv = constraints if zero_initial_velocity is None else bool(zero_initial_velocity)
+    if input not in INPUT_MODELS:
+        raise InputError(f"input must be one of {', '.join(INPUT_MODELS)}, got {input!r}")
+    if zero_initial_displacement and static_term:
+        raise InputError(
+            "zero_initial_displacement=True contradicts static_term=True (the static term is "
+            "x(0)); give one of them"
+        )
+    if static_term is None:
+        static_term = not bool(zero_initial_displacement)
+    static_term = bool(static_term)
+    zd = not static_term
+    if zero_initial_velocity is None:
+        zero_initial_velocity = DEFAULT_ZERO_INITIAL_VELOCITY if constraints else False
+    zv = bool(zero_initial_velocity)
     excited = tests.excited
     half = tests.is_half
+    if half:  # FL+RL alone: the 4x4 model is built on reciprocity (section 9)
+        reciprocity = True
     if excited != CORNERS and not half:
         raise InputError(
             f"tests for {', '.join(excited)} given; need all four ({', '.join(CORNERS)}) "
@@ -326,20 +428,32 @@ def fit_step_tests(
     if half and not lateral_symmetry:
         raise InputError("FL and RL tests alone need lateral_symmetry=True to build the 4x4 model")
 
-    # Channels: one per (test, point); tests on one grid share one block (one basis Q).
-    grids: dict[tuple[float, int], list] = {}
+    # Blocks.  Measured input: one block per test (its own force history), except that
+    # ideal-step tests on one grid share a step block.  Step input: one block per grid.
+    input_of = {
+        t.excited: ("step" if input == "step" or t.is_ideal_step else "measured") for t in tests
+    }
+    groups: dict[tuple, list] = {}
     for t in tests:
-        grids.setdefault((round(t.dt_s, 15), t.time_s.size), []).append(t)
+        grid = (round(t.dt_s, 15), t.time_s.size)
+        key = grid if input_of[t.excited] == "step" else (*grid, t.excited)
+        groups.setdefault(key, []).append(t)
     chan: dict[tuple[str, str], int] = {}
     labels: list[str] = []
-    t_blocks, y_blocks = [], []
-    for group in grids.values():
+    t_blocks, y_blocks, u_blocks = [], [], []
+    for key, group in groups.items():
         t_blocks.append(np.asarray(group[0].time_s, float))
         y_blocks.append(np.concatenate([np.asarray(g.receptance_m_per_N, float) for g in group]))
+        if len(key) == 3:  # measured: the force per newton of nominal step
+            g = group[0]
+            u_blocks.append(np.asarray(g.force_N, float) / g.step_force_N)
+        else:
+            u_blocks.append(np.ones_like(t_blocks[-1]))
         for g in group:
             for p in CORNERS:
                 chan[(g.excited, p)] = len(labels)
                 labels.append(f"{g.excited}->{p}")
+    any_measured = any(v == "measured" for v in input_of.values())
 
     ties: list[list[int]] = []
     if reciprocity:
@@ -351,7 +465,7 @@ def fit_step_tests(
             mirror = (_MIRROR[e], _MIRROR[p])
             if mirror in chan:
                 ties.append([c, chan[mirror]])
-        if half and reciprocity:
+        if half:
             # H_{RL,FR} = H_{FR,RL} (reciprocity) = H_{FL,RR} (mirror): section 9, footnote 12
             ties.append([chan[("FL", "RR")], chan[("RL", "FR")]])
     tie_groups = _merge_groups(ties)
@@ -361,51 +475,52 @@ def fit_step_tests(
         t_blocks[0] if single else t_blocks,
         y_blocks[0] if single else y_blocks,
         n_pairs=n_pairs,
-        zero_initial_displacement=zd,
+        inputs=(u_blocks[0] if single else u_blocks) if any_measured else None,
+        static_term=static_term,
         zero_initial_velocity=zv,
         tie_groups=tie_groups,
         max_pairs=max_pairs,
     )
 
-    R = np.asarray(result.coefficients, float)
+    r = np.asarray(result.residues, complex)  # (m, j) per newton
+    d = np.asarray(result.static, float)  # (m,)
+    if half:
+        res = _full_from_half({e: np.stack([r[chan[(e, p)]] for p in CORNERS]) for e in excited})
+        D = _full_from_half({e: np.array([d[chan[(e, p)]] for p in CORNERS]) for e in excited})
+    else:
+        res = np.empty((4, 4, r.shape[1]), complex)
+        D = np.empty((4, 4))
+        for (e, p), c in chan.items():
+            res[CORNERS.index(e), CORNERS.index(p)] = r[c]
+            D[CORNERS.index(e), CORNERS.index(p)] = d[c]
     info = {
         "n_pairs_requested": n_pairs,
-        "order_selection": result.info.get("order_selection", ""),
+        "input_model": {e: input_of[e] for e in excited},
         "sources": sorted({t.source for t in tests}),
     }
     if half:
-        model = assemble_from_half(
-            result.sigma,
-            result.omega,
-            np.stack([R[chan[("FL", p)]] for p in CORNERS]),
-            np.stack([R[chan[("RL", p)]] for p in CORNERS]),
-            zero_initial_displacement=zd,
-            zero_initial_velocity=zv,
-            info=info,
-        )
-    else:
-        coef = np.empty((4, 4, R.shape[1]))
-        for (e, p), c in chan.items():
-            coef[CORNERS.index(e), CORNERS.index(p)] = R[c]
-        model = ModalModel(
-            sigma=np.asarray(result.sigma, float),
-            omega=np.asarray(result.omega, float),
-            coefficients_m_per_N=coef,
-            zero_initial_displacement=zd,
-            zero_initial_velocity=zv,
-            info=info,
-        )
+        info["assembled_from_half"] = True
+    model = ModalModel(
+        sigma=np.asarray(result.sigma, float),
+        omega=np.asarray(result.omega, float),
+        residues_m_per_N=res,
+        static_compliance_m_per_N=D if static_term else np.zeros((4, 4)),
+        info=info,
+    )
 
     notes: list[str] = []
     if (zd or zv) and result.n_pairs <= LOW_ORDER_CONSTRAINED:
         which = " and ".join(n for n, on in (("x(0)=0", zd), ("x'(0)=0", zv)) if on)
         notes.append(
             f"{which} imposed with only {result.n_pairs} pair(s): modes left out of the model "
-            "still contribute to x(0) and x'(0), so the constraints bias the kept pairs "
-            "(on the reference car j=3 shifts the heave decay rate by ~1%, on stiffer-coupled "
-            "frames >10%); use --pairs auto (more pairs) or --no-constraints for a fixed low order"
+            "still contribute to x(0) and x'(0), so the constraint biases the kept pairs; "
+            "keep the residual compliance (static term) and x'(0) free, or use more pairs"
         )
+    if input == "measured" and not any_measured:
+        notes.append("every force is an ideal step (constant within its noise): fitted as steps")
     cons = {
+        "input": input,
+        "static_term": static_term,
         "zero_initial_displacement": zd,
         "zero_initial_velocity": zv,
         "reciprocity": bool(reciprocity),

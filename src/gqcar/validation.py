@@ -203,3 +203,129 @@ def compare_build(result, reference, f_hz: np.ndarray | None = None) -> Comparis
             hop_exact,
         ),
     )
+
+
+# --------------------------------------------------------------------------- rig recordings
+
+
+@dataclass(frozen=True)
+class RigRecording:
+    """A rig-like recording of the reference vehicle's four step tests (issue: real rigs).
+
+    Attributes:
+        name: label for tables.
+        rate_hz: sampling rate.
+        duration_s: record after the step.
+        rise_time_s, overshoot, sag: the actuator force
+            (:class:`gqcar.reference.ActuatorForce`; fractions).
+        force_noise: load-cell noise std, fraction of the nominal force.
+        displacement_noise: displacement noise std, fraction of the peak displacement.
+        seed: noise seed.
+        force_N: nominal step force.
+        displacement_noise_m: displacement noise std in m; used instead of
+            ``displacement_noise`` when > 0.
+    """
+
+    name: str
+    rate_hz: float
+    duration_s: float = 2.0
+    rise_time_s: float = 0.0
+    overshoot: float = 0.0
+    sag: float = 0.0
+    force_noise: float = 0.0
+    displacement_noise: float = 0.0
+    seed: int = 0
+    force_N: float = 1000.0
+    displacement_noise_m: float = 0.0
+
+    def tests(self, reference, corners=("FL", "FR", "RL", "RR")):
+        """The recording: exact samples under the actuator force, then the noise."""
+        from gqcar.reference import ActuatorForce, with_noise
+
+        act = ActuatorForce(self.rise_time_s, self.overshoot, self.sag)
+        clean = reference.step_tests(
+            dt_s=1.0 / self.rate_hz,
+            duration_s=self.duration_s,
+            force_N=self.force_N,
+            corners=corners,
+            actuator=act,
+            source=f"reference:{self.name}",
+        )
+        if self.force_noise == 0 and self.displacement_noise == 0 and not self.displacement_noise_m:
+            return clean
+        peak = max(float(np.max(np.abs(t.displacement_m))) for t in clean)
+        return with_noise(
+            clean,
+            displacement_noise_m=self.displacement_noise_m or self.displacement_noise * peak,
+            force_noise_N=self.force_noise * abs(self.force_N),
+            seed=self.seed,
+        )
+
+
+RECORDINGS = (
+    RigRecording(
+        "100 Hz, rise 5 ms, sag 5 %",
+        100.0,
+        2.0,
+        0.005,
+        0.0,
+        0.05,
+        3e-3,
+        0.0,
+        1,
+        displacement_noise_m=1e-5,
+    ),
+    RigRecording(
+        "200 Hz, rise 20 ms, 5 % overshoot, sag 3 %",
+        200.0,
+        2.0,
+        0.02,
+        0.05,
+        0.03,
+        3e-3,
+        0.0,
+        2,
+        displacement_noise_m=1e-5,
+    ),
+    RigRecording(
+        "500 Hz, rise 30 ms, 10 % overshoot",
+        500.0,
+        1.5,
+        0.03,
+        0.10,
+        0.0,
+        3e-3,
+        0.0,
+        3,
+        displacement_noise_m=1e-5,
+    ),
+)
+"""The validation recordings: rise 5-30 ms, overshoot 0-10 %, sag 0-5 %, force noise
+0.3 % of the step, displacement noise 0.01 mm rms (0.03-0.05 % of the peak displacement),
+100-500 Hz.  At 0.1 % of the peak the roll/heave pair (2.12 / 2.23 Hz) is noise-limited:
+see data/README.md."""
+
+
+def body_mode_errors(poles, reference) -> np.ndarray:
+    """(3, 2) relative errors (sigma, omega) of the three body modes of ``reference``
+    (its :meth:`~gqcar.reference.ReferenceVehicle.modes` on the test suspension), each
+    against the fitted pole nearest to it in the complex plane."""
+    p = np.asarray(poles, complex)
+    out = np.empty((3, 2))
+    for i, m in enumerate(reference.modes()[:3]):
+        q = p[int(np.argmin(np.abs(p - m.eigenvalue)))]
+        out[i] = (-q.real / m.sigma_per_s - 1.0, q.imag / m.omega_rad_s - 1.0)
+    return out
+
+
+def g_ii_error(model, reference, car, wheel: str = "FL", f_hz=None) -> float:
+    """``max_f |G_model - G_exact| / max_f |G_exact|`` of the full-order G_ii over
+    :data:`BAND_HZ`, by the pointwise frequency-domain chain (any fitted model)."""
+    from gqcar.build import frequency_domain_g_ii
+
+    f = frequency_grid() if f_hz is None else np.asarray(f_hz, float)
+    i = corner_index(wheel)
+    exact = reference.ground_to_body(2j * np.pi * f, car)[:, i, i]
+    g = frequency_domain_g_ii(model, car, f, wheel)
+    inb = (f >= BAND_HZ[0]) & (f <= BAND_HZ[1])
+    return float(np.max(np.abs(g - exact)[inb]) / np.max(np.abs(exact)[inb]))

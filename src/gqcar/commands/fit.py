@@ -1,14 +1,18 @@
-"""``gqcar fit``: step-test CSV files -> MODEL.json (CONTRACT section 3-4).
+"""``gqcar fit``: step-test CSV files -> MODEL.json (``docs/formats.md``).
 
-    gqcar fit CSV... [--pairs N|auto] [--no-constraints] [--max-pairs N] -o MODEL.json
-              [--plot FILE.png]
+    gqcar fit CSV... [--pairs N|auto] [--input measured|step] [--trigger auto|SECONDS]
+              [--no-constraints] [--max-pairs N] -o MODEL.json [--plot FILE.png]
 
-Reads the step tests (CONTRACT section 1), fits the shared-pole exponential
-model (eq. 1-5) with :func:`gqcar.identify.fit_step_tests`, prints the
-readable table and writes MODEL.json (CONTRACT section 4) atomically, only on
-success.  Default: automatic order with x(0) = 0, x'(0) = 0 and reciprocity
-(lateral symmetry too for FL+RL only); see :mod:`gqcar.identify` for when to
-use ``--no-constraints`` (a fixed low order such as the paper's j = 3).
+Reads the step tests (step-test CSV format), fits the shared-pole model to the
+recorded force histories with :func:`gqcar.identify.fit_step_tests`, prints the
+reader's notes and the readable table, and writes MODEL.json atomically, only on
+success.  Default: automatic order, the measured force as the input (an ideal
+step where the force is one), a residual compliance for the modes above the
+band, reciprocity (and lateral symmetry for FL+RL only), x'(0) free.
+``--input step`` takes every force as an ideal step of its nominal size (the
+paper's eq. 1).  ``--no-constraints`` fits every recorded channel on its own
+coefficients (no reciprocity ties, no x'(0) = 0; the poles stay shared): a
+check of the data's reciprocity, not a better model.
 """
 
 from __future__ import annotations
@@ -40,9 +44,22 @@ def add_parser(subparsers) -> None:
     p.add_argument("csv", nargs="+", help="step-test CSV files (or directories of *.csv)")
     p.add_argument("--pairs", default="auto", help="number of pairs j, or 'auto' (default)")
     p.add_argument(
+        "--input",
+        default="measured",
+        help="measured (default: the recorded force history is the input) or step "
+        "(every force an ideal step of its nominal size)",
+    )
+    p.add_argument(
+        "--trigger",
+        default=None,
+        help="where the step is: auto (found from the force per test) or a time in s of "
+        "the files' clock (default: time_s = 0)",
+    )
+    p.add_argument(
         "--no-constraints",
         action="store_true",
-        help="do not impose x(0)=0 and x'(0)=0 (reciprocity is kept)",
+        help="no reciprocity ties and no x'(0)=0: every recorded channel on its own "
+        "coefficients (poles shared; lateral symmetry kept for FL+RL)",
     )
     p.add_argument("--max-pairs", type=int, default=8, help="largest order tried by auto (8)")
     p.add_argument("-o", "--output", required=True, help="MODEL.json to write")
@@ -54,6 +71,11 @@ def run(args) -> int:
     n_pairs = _pairs(args.pairs)
     if args.max_pairs < 1:
         raise InputError(f"--max-pairs: expected a positive integer, got {args.max_pairs}")
+    from gqcar.identify import INPUT_MODELS
+
+    input_model = args.input.strip().lower()
+    if input_model not in INPUT_MODELS:
+        raise InputError(f"--input: expected one of {', '.join(INPUT_MODELS)}, got {args.input!r}")
     out = Path(args.output)
     if out.is_dir():
         raise InputError(f"{out}: is a directory, expected the MODEL.json file to write")
@@ -63,12 +85,20 @@ def run(args) -> int:
         raise InputError(f"{args.plot}: directory {Path(args.plot).parent} does not exist")
 
     from gqcar.identify import fit_step_tests
-    from gqcar.io.steptest_csv import atomic_write_text, read_step_tests
+    from gqcar.io.steptest_csv import atomic_write_text, parse_trigger, read_step_tests
 
-    tests = read_step_tests(args.csv)
+    trigger = None if args.trigger is None else parse_trigger(args.trigger)
+    tests = read_step_tests(args.csv, trigger_s=trigger)
+    for note in getattr(tests, "notes", ()):
+        print(f"note: {note}")
     try:
         ident = fit_step_tests(
-            tests, n_pairs, constraints=not args.no_constraints, max_pairs=args.max_pairs
+            tests,
+            n_pairs,
+            input=input_model,
+            constraints=not args.no_constraints,
+            reciprocity=not args.no_constraints,
+            max_pairs=args.max_pairs,
         )
     except InputError:
         raise

@@ -141,6 +141,7 @@ import scipy.linalg as sla
 from gqcar.corners import CORNERS, corner_index
 from gqcar.lti.statespace import StateSpace
 from gqcar.params import CarParameters, Suspension, paper_baseline
+from gqcar.reference.force import ActuatorForce
 from gqcar.steptests import StepTest, StepTests
 
 __all__ = [
@@ -568,32 +569,75 @@ class ReferenceVehicle:
         corners: Sequence[str] = CORNERS,
         suspension: Suspension | None = None,
         source: str = "reference:fox",
+        actuator: ActuatorForce | None = None,
     ) -> StepTests:
-        """Noise-free step-force tests, sampled exactly (zero initial state, step at t=0).
+        """Noise-free step-force tests, sampled exactly (zero initial state, force from t=0).
 
         ``n = round(duration_s / dt_s) + 1`` samples at ``k * dt_s`` (1.5 s at 0.02 s gives
-        76 samples, N = 75 as in the paper). Exact discretisation: ``Phi = e^{A dt}`` and
-        ``Gamma = int_0^dt e^{A tau} d tau B`` from one ``expm`` of the augmented matrix;
-        then ``x_{k+1} = Phi x_k + Gamma f`` for all excited corners at once.
+        76 samples, N = 75 as in the paper).  Each test carries its force history
+        ``force_N`` (n,) as a load cell would record it without noise.
+
+        Ideal step (``actuator`` None or ideal): exact discretisation
+        ``Phi = e^{A dt}`` and ``Gamma = int_0^dt e^{A tau} d tau B`` from one ``expm``
+        of the augmented matrix, then ``x_{k+1} = Phi x_k + Gamma f``; the recorded
+        force is ``force_N`` at every sample.
+
+        Non-ideal force (:class:`~gqcar.reference.force.ActuatorForce`: rise time,
+        overshoot, sag): the force is appended to the state space as autonomous
+        states (:meth:`ActuatorForce.augment`), and ``z_{k+1} = e^{A_aug dt} z_k`` is
+        exact for the true continuous force -- no hold of the force is assumed.
+        Noise: :func:`gqcar.reference.force.with_noise`.
         """
         if dt_s <= 0 or duration_s <= 0:
             raise ValueError("dt_s and duration_s must be positive")
         corners = tuple(corners)
         idx = [corner_index(c) for c in corners]
         n_samples = int(round(duration_s / dt_s)) + 1
-        Y = self._step_samples(dt_s, n_samples, idx, suspension)  # (n_samples, 4, len(idx)) per N
         t = np.arange(n_samples) * dt_s
+        if actuator is None or actuator.is_ideal:
+            Y = self._step_samples(dt_s, n_samples, idx, suspension)  # (n_samples, 4, m) per N
+            F = np.ones((n_samples, len(idx)))
+        else:
+            Y, F = self._actuator_samples(dt_s, n_samples, idx, suspension, actuator, t[-1])
         tests = tuple(
             StepTest(
                 excited=c,
                 time_s=t,
                 displacement_m=np.ascontiguousarray(Y[:, :, j].T * force_N),
-                force_N=float(force_N),
+                force_N=np.ascontiguousarray(F[:, j] * force_N),
                 source=source,
             )
             for j, c in enumerate(corners)
         )
         return StepTests(tests)
+
+    def _actuator_samples(
+        self,
+        dt: float,
+        n_samples: int,
+        idx: Sequence[int],
+        suspension: Suspension | None,
+        actuator: ActuatorForce,
+        duration_s: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Exact samples of the responses to the actuator force (per N of nominal force).
+
+        Returns ``Y`` (n_samples, 4, m) and the unit force ``F`` (n_samples, m).
+        """
+        ss = self.body_state_space(suspension)
+        n = ss.n_states
+        Y = np.empty((n_samples, ss.n_outputs, len(idx)))
+        F = np.empty((n_samples, len(idx)))
+        for j, i in enumerate(idx):
+            Aa, z0, cf = actuator.augment(ss.A, ss.B[:, i], duration_s)
+            E = sla.expm(Aa * dt)
+            Z = np.empty((n_samples, z0.size))
+            Z[0] = z0
+            for k in range(1, n_samples):
+                Z[k] = E @ Z[k - 1]
+            Y[:, :, j] = Z[:, :n] @ ss.C.T
+            F[:, j] = Z @ cf
+        return Y, F
 
     def step_response(
         self, t_s, suspension: Suspension | None = None, corners: Sequence[str] = CORNERS
@@ -909,3 +953,35 @@ def build_reference(
 def fox_like() -> ReferenceVehicle:
     """The default "FOX-like" reference vehicle (parameters and modes in the module docstring)."""
     return build_reference(FOX_DESIGN)
+
+
+def soft_frame_like(
+    torsion_hz: float = 12.0, base: ReferenceVehicle | None = None
+) -> ReferenceVehicle:
+    """The FOX-like vehicle with its frame softened until the first frame torsion mode
+    (on the test suspension) sits at ``torsion_hz``, e.g. next to the 12.4 Hz wheel hop.
+
+    The frame stiffness is scaled by one factor
+    (:meth:`~ReferenceVehicle.with_frame_stiffness_scale`,
+    modal damping ratios kept), found by a fixed-point iteration on the undamped natural
+    frequency to 1e-7 relative.  Used by the peer benchmark: a frame mode inside the band of
+    the body and wheel-hop modes.
+    """
+    veh = fox_like() if base is None else base
+
+    def torsion(v: ReferenceVehicle) -> float:
+        return next(m.frequency_hz for m in v.modes() if m.kind == "frame torsion")
+
+    f0 = torsion(veh)
+    # A frame mode's frequency goes nearly as sqrt(stiffness factor) (the suspension adds a
+    # little): the fixed-point step factor *= (target / f)^2 converges in a few steps.
+    factor, f = 1.0, f0
+    for _ in range(20):
+        factor *= (torsion_hz / f) ** 2
+        soft = veh.with_frame_stiffness_scale(factor)
+        f = torsion(soft)
+        if abs(f / torsion_hz - 1) < 1e-7:
+            break
+    if not abs(f / torsion_hz - 1) < 1e-6:
+        raise ValueError(f"cannot move the frame torsion mode from {f0:.2f} to {torsion_hz} Hz")
+    return soft

@@ -1,0 +1,199 @@
+"""The fit on rig-like recordings of the reference vehicle (non-ideal forces, noise).
+
+Recordings: :data:`gqcar.validation.RECORDINGS` -- the reference vehicle sampled
+exactly under an actuator force (rise 5-30 ms, overshoot 0-10 %, sag 0-5 %),
+force noise 0.3 % of the step on the recorded force column, displacement noise
+0.01 mm rms (0.03-0.05 % of the peak), 100-500 Hz -- and the bundled ``data/fox-hydraulic`` read
+through the CSV reader.  The expected values are the reference vehicle's own
+modes and exact G_11 (:mod:`gqcar.validation`), never the fit's output.
+
+Targets: the defaults recover the three body modes within 1 % and the full-order
+G_11 of the Table 2/3 car within 3 % of max|G| over 0.1-25 Hz; the FL+RL path
+within 3 %; on ideal-step data the default is no worse than the previous default
+(x(0) = x'(0) = 0).  The order-6 *reduction* of G_11 misses 3 % over the whole
+band by construction (it drops the 18.4 Hz frame torsion, see test_validation),
+so order 6 is held to 3 % up to 15 Hz.
+
+Fits are session-scoped and use ``max_pairs=6`` (auto rejects j = 6 on these
+recordings; 7 and 8 would only cost compile time).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gqcar.identify import fit_step_tests
+from gqcar.io.steptest_csv import read_step_tests
+from gqcar.params import paper_baseline
+from gqcar.reference import ActuatorForce, fox_like
+from gqcar.steptests import StepTests
+from gqcar.validation import RECORDINGS, body_mode_errors, g_ii_error
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+MAX_PAIRS = 6
+BODY_TOL = 0.01
+G_TOL = 0.03
+
+
+@pytest.fixture(scope="session")
+def ref():
+    return fox_like()
+
+
+@pytest.fixture(scope="session")
+def car():
+    return paper_baseline()
+
+
+# the 200 Hz recording of RECORDINGS is the bundled data/fox-hydraulic setting, tested below
+# through the CSV reader; the two others span the rates (100 and 500 Hz) and rise times
+TESTED = (0, 2)
+
+
+@pytest.fixture(scope="session", params=TESTED, ids=[RECORDINGS[i].name for i in TESTED])
+def recording_fit(request, ref):
+    rec = RECORDINGS[request.param]
+    tests = rec.tests(ref)
+    return rec, tests, fit_step_tests(tests, max_pairs=MAX_PAIRS)
+
+
+@pytest.fixture(scope="session")
+def hydraulic():
+    return read_step_tests(DATA / "fox-hydraulic")
+
+
+@pytest.fixture(scope="session")
+def hydraulic_fit(hydraulic):
+    return fit_step_tests(hydraulic, max_pairs=MAX_PAIRS)
+
+
+# --------------------------------------------------------------------------- simulation
+
+
+def test_actuator_force_is_what_was_asked_for():
+    """Rise time (10-90 %), overshoot and sag of the analytic force, on a fine grid."""
+    a = ActuatorForce(rise_time_s=0.02, overshoot=0.05, sag=0.0)
+    t = np.linspace(0.0, 0.3, 300_001)
+    u = a.unit_force(t, duration_s=2.0)
+    t10, t90 = t[np.argmax(u >= 0.1)], t[np.argmax(u >= 0.9)]
+    assert t90 - t10 == pytest.approx(0.02, abs=2e-6)  # grid step 1e-6 s
+    assert u.max() == pytest.approx(1.05, abs=1e-6)
+    sag = ActuatorForce(rise_time_s=0.005, sag=0.03).unit_force(np.array([1.0, 2.0]), 2.0)
+    np.testing.assert_allclose(sag, [1 - 0.015, 1 - 0.03], atol=1e-12)  # critically damped: settled
+    with pytest.raises(ValueError, match="overshoot needs a rise time"):
+        ActuatorForce(overshoot=0.05)
+
+
+def test_actuator_step_tests_are_exact(ref):
+    """The augmented-state samples against an independent stiff ODE solve of the same force."""
+    from scipy.integrate import solve_ivp
+
+    a = ActuatorForce(rise_time_s=0.01, overshoot=0.08, sag=0.04)
+    tests = ref.step_tests(dt_s=0.005, duration_s=0.5, force_N=800.0, corners=("RL",), actuator=a)
+    t = tests["RL"].time_s
+    np.testing.assert_allclose(tests["RL"].force_N, 800.0 * a.unit_force(t, t[-1]), atol=1e-9)
+    ss = ref.body_state_space()
+    b = ss.B[:, 2] * 800.0
+    sol = solve_ivp(
+        lambda tt, x: ss.A @ x + b * a.unit_force(tt, t[-1]),
+        (0.0, t[40]),
+        np.zeros(ss.n_states),
+        t_eval=t[:41],
+        method="Radau",
+        jac=ss.A,
+        rtol=1e-11,
+        atol=1e-16,
+    )
+    y = ss.C @ sol.y
+    x = tests["RL"].displacement_m[:, :41]
+    assert np.max(np.abs(x - y)) < 1e-8 * np.max(np.abs(y))
+
+
+def test_ideal_actuator_gives_the_old_step_tests(ref):
+    a = ref.step_tests(dt_s=0.02, duration_s=1.5)
+    b = ref.step_tests(dt_s=0.02, duration_s=1.5, actuator=ActuatorForce())
+    for c in ("FL", "RR"):
+        np.testing.assert_array_equal(a[c].displacement_m, b[c].displacement_m)
+        assert a[c].is_ideal_step and np.all(a[c].force_N == 1000.0)
+
+
+def test_bundled_hydraulic_recording(hydraulic):
+    """data/fox-hydraulic is the documented recording: 200 Hz, rise 20 ms, 5 %, sag 3 %."""
+    for t in hydraulic:
+        fs = t.force_stats
+        assert t.dt_s == pytest.approx(0.005) and not t.is_ideal_step
+        assert fs.rise_time_s == pytest.approx(0.020, abs=0.003)  # sampled at 5 ms, noisy
+        assert fs.overshoot_pct == pytest.approx(5.0, abs=1.5)
+        assert fs.drift_pct == pytest.approx(-3.0, abs=1.0)
+
+
+# --------------------------------------------------------------------------- the fit
+
+
+def test_defaults_recover_body_modes_and_g11(recording_fit, ref, car):
+    rec, tests, ident = recording_fit
+    e = np.abs(body_mode_errors(ident.fit.poles, ref))
+    assert ident.constraints["input"] == "measured"
+    assert set(ident.input_models.values()) == {"measured"}
+    assert np.all(e < BODY_TOL), (rec.name, ident.fit.n_pairs, e)
+    assert g_ii_error(ident.model, ref, car) < G_TOL
+
+
+def test_bundled_hydraulic_fit_and_model_json(hydraulic_fit, ref, car):
+    e = np.abs(body_mode_errors(hydraulic_fit.fit.poles, ref))
+    assert np.all(e < BODY_TOL), e
+    assert g_ii_error(hydraulic_fit.model, ref, car) < G_TOL
+    d = hydraulic_fit.to_model_json()
+    assert d["input_model"]["option"] == "measured"
+    assert d["input_model"]["per_test"] == {c: "measured" for c in ("FL", "FR", "RL", "RR")}
+    f = d["tests"]["RL"]["force"]
+    assert f["rise_time_s"] == pytest.approx(0.02, abs=0.003)
+    assert f["overshoot_pct"] == pytest.approx(5.0, abs=1.5)
+    assert f["drift_pct"] == pytest.approx(-3.0, abs=1.0)
+    text = hydraulic_fit.report()
+    assert "measured force history" in text and "rise 10-90 %" in text
+
+
+def test_order6_reduction_below_the_frame_mode(hydraulic_fit, ref, car):
+    from gqcar.build import build
+
+    built = build(hydraulic_fit.model, car, order=6, wheel="FL")
+    f = np.geomspace(0.1, 15.0, 600)
+    s = 2j * np.pi * f
+    exact = ref.ground_to_body(s, car)[:, 0, 0]
+    red = built.reduced.frequency_response(s)[:, 0, 0]
+    assert np.max(np.abs(red - exact)) / np.max(np.abs(exact)) <= G_TOL
+
+
+def test_half_path_within_three_percent(hydraulic, ref, car):
+    half = StepTests((hydraulic["FL"], hydraulic["RL"]))
+    ident = fit_step_tests(half, max_pairs=MAX_PAIRS)
+    e = np.abs(body_mode_errors(ident.fit.poles, ref))
+    assert np.all(e < G_TOL), e
+    assert g_ii_error(ident.model, ref, car) < G_TOL
+
+
+def test_step_input_on_hydraulic_data_is_biased(hydraulic, hydraulic_fit, ref):
+    """The reason for the measured input: the ideal-step model on the same data is off."""
+    step = fit_step_tests(hydraulic, hydraulic_fit.fit.n_pairs, input="step")
+    assert step.constraints["input"] == "step"
+    e_step = np.abs(body_mode_errors(step.fit.poles, ref)).max()
+    e_meas = np.abs(body_mode_errors(hydraulic_fit.fit.poles, ref)).max()
+    assert e_step > 3 * e_meas and e_step > 0.02
+
+
+def test_ideal_step_same_or_better_than_before(ref, car):
+    tests = ref.step_tests(dt_s=0.02, duration_s=1.5)
+    new = fit_step_tests(tests, max_pairs=MAX_PAIRS)
+    old = fit_step_tests(
+        tests, max_pairs=MAX_PAIRS, zero_initial_displacement=True, zero_initial_velocity=True
+    )
+    assert set(new.input_models.values()) == {"step"}  # an ideal step is fitted as one
+    e_new = np.abs(body_mode_errors(new.fit.poles, ref))
+    e_old = np.abs(body_mode_errors(old.fit.poles, ref))
+    assert np.all(e_new < BODY_TOL)
+    assert e_new.max() <= e_old.max() * 1.05
+    assert g_ii_error(new.model, ref, car) <= max(1.05 * g_ii_error(old.model, ref, car), 0.01)
