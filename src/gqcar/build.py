@@ -68,6 +68,7 @@ __all__ = [
     "UnstableChainError",
     "build",
     "frequency_domain_g_ii",
+    "residualize_maxwell_artefacts",
     "poly_text",
     "wheel_hop_mode_near",
 ]
@@ -79,6 +80,23 @@ class UnstableChainError(ValueError):
     def __init__(self, message: str, poles: np.ndarray):
         super().__init__(message)
         self.poles = poles
+
+
+def residualize_maxwell_artefacts(
+    G: StateSpace, fastest_mode_rad_s: float
+) -> tuple[StateSpace, tuple[float, ...]]:
+    """``G`` without its unstable Maxwell-artefact poles, and those poles (rad/s).
+
+    An unstable pole beyond :data:`ARTEFACT_POLE_FACTOR` times the fastest
+    identified mode is replaced by its steady state (module docstring); other
+    poles are left as they are.
+    """
+    p_all = G.poles()
+    artefact = (p_all.real > 0.0) & (np.abs(p_all) > ARTEFACT_POLE_FACTOR * fastest_mode_rad_s)
+    if not np.any(artefact):
+        return G, ()
+    poles = tuple(float(p.real) for p in np.sort_complex(p_all[artefact]))
+    return residualize(G, artefact), poles
 
 
 def wheel_hop_mode_near(modes: list[Mode], estimate_hz: float) -> Mode:
@@ -394,14 +412,10 @@ def build(
         raise ValueError(f"order must be an integer >= 1, got {order!r}")
     i = corner_index(wheel)
     G = ground_to_body(model, car)
+    G, residualized = residualize_maxwell_artefacts(
+        G, float(np.max(np.hypot(model.sigma, model.omega)))
+    )
     p_all = G.poles()
-    fastest_mode = float(np.max(np.hypot(model.sigma, model.omega)))
-    artefact = (p_all.real > 0.0) & (np.abs(p_all) > ARTEFACT_POLE_FACTOR * fastest_mode)
-    residualized: tuple[float, ...] = ()
-    if np.any(artefact):
-        residualized = tuple(float(p.real) for p in np.sort_complex(p_all[artefact]))
-        G = residualize(G, artefact)
-        p_all = G.poles()
     if np.any(p_all.real >= 0.0):
         bad = p_all[p_all.real >= 0.0]
         fast = maxwell_poles(model, car)

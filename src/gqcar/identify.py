@@ -287,7 +287,21 @@ class Identified:
         d["warnings"] = list(f.warnings)
         d["notes"] = list(self.notes)
         d["sources"] = sorted({t.source for t in self.tests})
+        d["covariance"] = self._covariance_json()
         return d
+
+    def _covariance_json(self) -> dict | None:
+        """The model's parameter covariance for ``gqcar build``'s standard errors.
+
+        None (and the build then reports no uncertainty) where the fit has no
+        usable covariance, e.g. a rank-deficient Jacobian above the size limit.
+        """
+        from gqcar.uncertainty import model_covariance
+
+        try:
+            return model_covariance(self).to_dict()
+        except (ValueError, np.linalg.LinAlgError):
+            return None
 
 
 def _jsonable(v):

@@ -1124,8 +1124,12 @@ def reduced_model(theta, n_pairs, car, i, order, method, proper):
 
     static = bool(np.any(np.asarray(theta)[-16:] != 0.0))
     body = tuple(np.asarray(m, float) for m in _body_jit(jnp.asarray(theta), n_pairs, static))
-    gii = ground_to_body(body, car).subsystem(i, i)
-    return balred(gii, order, method=method, proper=proper).reduced
+    from gqcar.build import residualize_maxwell_artefacts
+
+    theta = np.asarray(theta, float)
+    fastest = float(np.max(np.hypot(theta[:n_pairs], theta[n_pairs : 2 * n_pairs])))
+    G, _ = residualize_maxwell_artefacts(ground_to_body(body, car), fastest)
+    return balred(G.subsystem(i, i), order, method=method, proper=proper).reduced
 
 
 def _reduced_fd(theta0, L, j, car, i, f, order, method, proper, eq27):
