@@ -98,3 +98,59 @@ def test_standard_errors_match_monte_carlo(draws):
     dev = np.abs(predicted[free] / spread[free] - 1)
     assert np.max(dev) < 0.12, dev
     assert np.median(dev) < 0.05, dev
+
+
+def _gauss_newton_covariance(t, Y, f):
+    """s^2 (J^T J)^+ from the Jacobian of the explicit model in *all* parameters.
+
+    An independent derivation of ``covariance_full``: J is formed by forward
+    differentiation of y_c(t) = sum_k 2 Re(r_ck g_k(t)) + d_c w.r.t.
+    [sigma, omega, (Re r_c, Im r_c per pair, d_c) per channel], with no
+    projection and no block elimination; its pseudo-inverse comes from an SVD.
+    """
+    import jax
+    import jax.numpy as jnp
+
+    m, j = f.residues.shape
+    q = 2 * j + 1
+
+    def model(params):
+        s, w = params[:j], params[j : 2 * j]
+        lin = params[2 * j :].reshape(m, q)
+        r = lin[:, 0 : 2 * j : 2] + 1j * lin[:, 1 : 2 * j : 2]
+        p = -s + 1j * w
+        g = (jnp.exp(jnp.outer(t, p)) - 1) / p
+        return ((2 * r @ g.T).real + lin[:, -1:]).ravel()
+
+    lin = np.concatenate(
+        [np.stack([f.residues.real, f.residues.imag], 2).reshape(m, 2 * j), f.static[:, None]], 1
+    )
+    x = np.concatenate([f.sigma, f.omega, lin.ravel()])
+    with expfit.numerics():
+        J = np.asarray(jax.jacfwd(model)(jnp.asarray(x)))
+        res = Y.ravel() - np.asarray(model(jnp.asarray(x)))
+    s2 = res @ res / (Y.size - x.size)
+    col = np.linalg.norm(J, axis=0)
+    _, S, Vt = np.linalg.svd(J / col, full_matrices=False)
+    return s2 * (Vt.T / S**2) @ Vt / np.outer(col, col)
+
+
+@pytest.mark.parametrize("path", ["fit", "refit"])
+def test_full_covariance_is_gauss_newton_of_the_explicit_model(path):
+    # fit computes the covariance in its compiled call, refit with the numpy
+    # block elimination: both must equal the explicit Gauss-Newton covariance.
+    # Tolerance, relative to sqrt(C_ii C_jj): both sides differ by rounding only
+    # (2e-14 seen); an algebraic slip (a missing Schur term, a wrong scale or
+    # order) changes entries by O(1), so 1e-10 separates the two by far.
+    t = np.arange(120) * T
+    r, d = _truth()
+    Y0 = _model(t, r, d)
+    rng = np.random.default_rng(7)
+    Y = Y0 + 0.01 * np.sqrt(np.mean(Y0**2)) * rng.normal(size=Y0.shape)
+    f = expfit.fit(t, Y, 2, static_term=True, initial=(SIG, OM))
+    if path == "refit":
+        f = expfit.refit(f, t, Y)
+    C = f.covariance_full
+    ref = _gauss_newton_covariance(t, Y, f)
+    scale = np.sqrt(np.outer(np.diag(ref), np.diag(ref)))
+    assert np.max(np.abs(C - ref) / scale) < 1e-10

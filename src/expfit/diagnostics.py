@@ -220,3 +220,83 @@ def flags_and_warnings(
             f"(> {POOR_FIT_NRMSE}); {int(np.sum(nrmse > POOR_FIT_NRMSE))} channel(s) above",
         )
     return frozenset(flags), tuple(texts)
+
+
+def joint_covariance_traced(
+    A,
+    basis,
+    block_sizes: tuple[int, ...],
+    group,
+    slot,
+    n_groups: int,
+    group_size: int,
+    s2,
+    linear_map,
+    *,
+    full: bool,
+):
+    """:func:`joint_covariance` as traced JAX, for the compiled call that also solves.
+
+    Same algebra and the same arguments (plus ``slot`` (m,), each channel's
+    position in its group, and ``group_size``, the largest group); returns
+    (cov_nonlinear, cov_full or None, rank_deficient as a JAX bool).  At the
+    sizes of a rig test the numpy version's cost is its per-call overhead,
+    not its arithmetic.
+    """
+    import jax.numpy as jnp
+
+    m, _, P = A.shape
+    B, _, p = basis.shape
+    block = np.repeat(np.arange(B), block_sizes)  # static: block_sizes is structure
+    Rbs, BtAs = [], []
+    start = 0
+    for b, size in enumerate(block_sizes):  # loop over blocks (few), not samples
+        Qb, Rb = jnp.linalg.qr(basis[b])
+        Rbs.append(Rb)
+        BtAs.append(
+            jnp.einsum("pq,mqk->mpk", Rb.T, jnp.einsum("np,mnk->mpk", Qb, A[start : start + size]))
+        )
+        start += size
+    Rb = jnp.stack(Rbs)
+    BtA = jnp.concatenate(BtAs, axis=0)
+    stacked = jnp.zeros((n_groups, group_size, p, p)).at[group, slot].set(Rb[block])
+    _, Su, Vut = jnp.linalg.svd(stacked.reshape(n_groups, group_size * p, p), full_matrices=False)
+    keep_u = Su > RANK_RTOL * Su[:, :1]
+    inv2_u = jnp.where(keep_u, 1.0 / jnp.where(keep_u, Su, 1.0) ** 2, 0.0)
+    Vu = jnp.swapaxes(Vut, -1, -2)
+    Kinv = (Vu * inv2_u[:, None, :]) @ Vut
+    rhs = jnp.zeros((n_groups, p, P)).at[group].add(BtA)
+    W = Kinv @ rhs  # (U, p', 2j)
+
+    Es = []
+    start = 0
+    for b, size in enumerate(block_sizes):
+        sl = slice(start, start + size)
+        Es.append(A[sl] - jnp.einsum("np,mpk->mnk", basis[b], W[group[sl]]))
+        start += size
+    J = jnp.concatenate(Es, axis=0).reshape(-1, P)
+    colnorm = jnp.linalg.norm(J, axis=0)
+    colnorm = jnp.where(colnorm > 0, colnorm, 1.0)
+    _, S, Vt = jnp.linalg.svd(J / colnorm, full_matrices=False)
+    keep = S > RANK_RTOL * S[:1]
+    inv2 = jnp.where(keep, 1.0 / jnp.where(keep, S, 1.0) ** 2, 0.0)
+    cov_nn = s2 * ((Vt.T * inv2[None, :]) @ Vt) / jnp.outer(colnorm, colnorm)
+    deficient = jnp.any(~keep) | jnp.any(~keep_u)
+    if not full:
+        return cov_nn, None, deficient
+
+    U = n_groups
+    L = jnp.asarray(linear_map)  # (q, p')
+    q = L.shape[0]
+    W2 = W.reshape(U * p, P)
+    cov_tn = -W2 @ cov_nn  # (U p', P)
+    # W cov_nn W^T plus the block diagonal s^2 K_u^+, mapped by L per group
+    lin_tn = jnp.einsum("qp,upk->uqk", L, cov_tn.reshape(U, p, P))  # (U, q, P)
+    WL = jnp.einsum("qp,upk->uqk", L, W)  # (U, q, 2j)
+    lin_tt = jnp.einsum("uqk,kl,vrl->uqvr", WL, cov_nn, WL)
+    diag = s2 * jnp.einsum("qp,upr,sr->uqs", L, Kinv, L)
+    lin_tt = lin_tt + jnp.einsum("uv,uqs->uqvs", jnp.eye(U), diag)
+    rows_tn = lin_tn[group].reshape(m * q, P)
+    rows_tt = lin_tt[group][:, :, group].reshape(m * q, m * q)
+    cov = jnp.block([[cov_nn, rows_tn.T], [rows_tn, rows_tt]])
+    return cov_nn, cov, deficient

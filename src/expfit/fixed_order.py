@@ -17,7 +17,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from expfit.diagnostics import FULL_COVARIANCE_MAX, flags_and_warnings, joint_covariance
+from expfit.diagnostics import (
+    FULL_COVARIANCE_MAX,
+    flags_and_warnings,
+    joint_covariance,
+    joint_covariance_traced,
+)
 from expfit.estimate import initial_estimate
 from expfit.problem import Problem, build_problem
 from expfit.projection import at_solution, residual
@@ -40,6 +45,84 @@ def solve(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
 _at_solution = jax.jit(at_solution)
 
 
+def _solve_and_evaluate(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
+    report = levenberg_marquardt(lambda x: residual(x, problem), x0, solver)
+    return report, evaluate(report.x, problem)
+
+
+def evaluate(x: jax.Array, problem: Problem) -> dict:
+    """:func:`expfit.projection.at_solution` plus the joint covariance, traced.
+
+    Replaces ``A`` and ``basis`` by ``cov_nn``, ``cov_full`` (when formed, see
+    :data:`FULL_COVARIANCE_MAX`) and ``rank_deficient``, computed by
+    :func:`expfit.diagnostics.joint_covariance_traced` with s^2 = RSS / dof on
+    the real samples, as :func:`finish` does with the numpy version.
+    """
+    st = problem.structure
+    d = problem.data
+    out = at_solution(x, problem)
+    j = st.n_pairs
+    mask_c = jnp.asarray(d["mask"])[jnp.asarray(d["block"])]
+    E = (jnp.asarray(d["y"]) * problem.y_scale - out["fitted"]) * mask_c
+    n_params = 2 * j + st.n_free_per_row * st.n_groups
+    dof = jnp.maximum(jnp.sum(mask_c) - n_params, 1.0)
+    s2 = jnp.sum(E**2) / dof
+    half = np.ones(st.n_basis)
+    half[0 : 2 * j : 2], half[1 : 2 * j : 2] = 0.5, -0.5
+    L = (jnp.asarray(half) * problem.coefficient_scale)[:, None] * jnp.asarray(d["N"])
+    m, q = st.n_channels, st.n_basis
+    cov_nn, cov_full, deficient = joint_covariance_traced(
+        out["A"],
+        out["basis"],
+        st.block_sizes,
+        jnp.asarray(d["group"]),
+        jnp.asarray(d["slot"]),
+        st.n_groups,
+        st.group_size,
+        s2,
+        L,
+        full=2 * j + m * q <= FULL_COVARIANCE_MAX,
+    )
+    # A and the basis (m n 2j and B n p' values) served the covariance only: not sent back.
+    out = {k: v for k, v in out.items() if k not in ("A", "basis")}
+    out.update(cov_nn=cov_nn, rank_deficient=deficient)
+    if cov_full is not None:
+        out["cov_full"] = cov_full
+    return out
+
+
+@partial(jax.jit, static_argnames=("solver",))
+def _solve_and_evaluate_packed(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
+    leaves = jax.tree.leaves(_solve_and_evaluate(x0, problem, solver))
+    return jnp.concatenate([jnp.ravel(v).astype(jnp.float64) for v in leaves])
+
+
+_LAYOUTS: dict = {}
+
+
+def solve_and_evaluate(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
+    """(:class:`SolverReport`, :func:`expfit.projection.at_solution`) as numpy, one compiled call.
+
+    The outputs travel to the host packed in one float64 vector (integer
+    counters and codes are exact in it): one dispatch and one transfer per fit,
+    where a transfer per array costs more than the arithmetic at these sizes.
+    """
+    key = (problem.structure, np.shape(problem.data["tau"]), np.shape(x0), solver)
+    layout = _LAYOUTS.get(key)
+    if layout is None:
+        shapes = jax.eval_shape(partial(_solve_and_evaluate, solver=solver), x0, problem)
+        leaves, treedef = jax.tree.flatten(shapes)
+        layout = _LAYOUTS[key] = (treedef, [(v.shape, v.dtype) for v in leaves])
+    treedef, specs = layout
+    flat = np.asarray(_solve_and_evaluate_packed(x0, problem, solver))
+    leaves, start = [], 0
+    for shape, dtype in specs:
+        size = int(np.prod(shape, dtype=int))
+        leaves.append(flat[start : start + size].reshape(shape).astype(dtype))
+        start += size
+    return jax.tree.unflatten(treedef, leaves)
+
+
 def make_problem(
     blocks, n_pairs: int, *, inputs, static_term: bool, zero_initial_velocity: bool, tie_groups
 ) -> Problem:
@@ -53,8 +136,9 @@ def make_problem(
     )
     st = problem.structure
     check_order(blocks, n_pairs, st.n_free_per_row, st.n_groups)
-    # transfer the data arrays once, not at every jitted call (scales stay Python floats)
-    return problem.replace_data(jax.device_put(problem.data))
+    # The data stay numpy: a fit makes one compiled call (solve_and_evaluate), whose
+    # dispatch converts them faster than a separate jax.device_put of the dict.
+    return problem
 
 
 def fit_blocks(
@@ -116,8 +200,8 @@ def fit_blocks(
                 f"initial sigma must be below the decay bound pi/T_min = {sig_max:.6g} 1/s "
                 f"(a faster decay is not resolved by the sampling)"
             )
-    x0 = jnp.asarray(start_vector(sigma0, omega0, om_max, sig_max))
-    report = solve(x0, problem, solver)
+    x0 = start_vector(sigma0, omega0, om_max, sig_max)  # numpy: converted by the dispatch
+    report, evaluated = solve_and_evaluate(x0, problem, solver)
     return finish(
         problem,
         report,
@@ -129,6 +213,7 @@ def fit_blocks(
         method="levenberg-marquardt",
         start_padded=filled,
         info=info,
+        evaluated=evaluated,
     )
 
 
@@ -166,12 +251,19 @@ def finish(
     method: str,
     start_padded: int = 0,
     info: dict | None = None,
+    evaluated: dict | None = None,
 ) -> FitResult:
-    """Coefficients, statistics, covariance and flags at the solver's solution."""
+    """Coefficients, statistics, covariance and flags at the solver's solution.
+
+    ``evaluated``: :func:`expfit.projection.at_solution` at ``report.x`` when the
+    caller computed it in the same compiled call as the solve.
+    """
     st = problem.structure
     j = st.n_pairs
-    report = jax.device_get(report)
-    out = {k: np.asarray(v) for k, v in jax.device_get(_at_solution(report.x, problem)).items()}
+    if evaluated is None:
+        evaluated = _at_solution(report.x, problem)
+    report, out = jax.device_get((report, evaluated))  # a no-op on numpy values
+    out = {k: np.asarray(v) for k, v in out.items()}
     order = np.argsort(out["omega"], kind="stable")
     sigma, omega = out["sigma"][order], out["omega"][order]
     beta = out["beta"]  # (m, p): [a_1, b_1, ..., (d)] solver order
@@ -201,23 +293,27 @@ def finish(
 
     # Reported linear parameters per channel: [Re r_1, Im r_1, ..., (d)] = L theta.
     N = np.asarray(problem.data["N"])
-    scale = np.asarray(problem.coefficient_scale)
+    scale = _coefficient_scale(problem)
     half = np.ones(st.n_basis)
     half[0 : 2 * j : 2], half[1 : 2 * j : 2] = 0.5, -0.5
     L = (half * scale)[:, None] * N
     m = beta.shape[0]
     q = st.n_basis
     full = 2 * j + m * q <= FULL_COVARIANCE_MAX
-    cov_nn, cov_full, rank_def = joint_covariance(
-        out["A"],
-        out["basis"],
-        st.block_sizes,
-        np.asarray(problem.data["group"]),
-        st.n_groups,
-        s2,
-        L,
-        full=full,
-    )
+    if "cov_nn" in out:  # computed in the compiled call (fit_blocks)
+        cov_nn, cov_full = out["cov_nn"], out.get("cov_full")
+        rank_def = bool(out["rank_deficient"])
+    else:
+        cov_nn, cov_full, rank_def = joint_covariance(
+            out["A"],
+            out["basis"],
+            st.block_sizes,
+            np.asarray(problem.data["group"]),
+            st.n_groups,
+            s2,
+            L,
+            full=full,
+        )
     # Order pairs by omega everywhere.
     perm_nl = np.concatenate([order, j + order])
     cov_nn = cov_nn[np.ix_(perm_nl, perm_nl)]
@@ -289,6 +385,13 @@ def finish(
         flags=flags,
         fitted_curves=tuple(fitted),
     )
+
+
+def _coefficient_scale(problem: Problem) -> np.ndarray:
+    """:attr:`Problem.coefficient_scale` in numpy (host values; no device round trip)."""
+    st = problem.structure
+    y, w, u = (float(v) for v in (problem.y_scale, problem.omega_max, problem.u_scale))
+    return np.concatenate([np.full(2 * st.n_pairs, y * w / u), np.full(int(st.static_term), y / u)])
 
 
 def _tie_groups(problem: Problem) -> list[list[int]]:

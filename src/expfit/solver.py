@@ -7,7 +7,8 @@ Each iteration solves the damped least-squares step
 
     min_d || [J; sqrt(lam) D] d + [r; 0] ||
 
-by a QR-based least-squares solve of the augmented matrix (never the normal
+by a least-squares solve of the small augmented matrix ``[R; sqrt(lam) D]``,
+``J = Q R`` factored once per accepted Jacobian (never the normal
 equations), with Marquardt's scaling D = running max of the column norms of
 J (More 1978), the gain-ratio test and Nielsen's (1999) update of lam.
 Tolerances are relative (the objective is built on scaled data, see
@@ -56,8 +57,8 @@ class LevenbergMarquardt:
 
 class LMState(NamedTuple):
     x: Array
-    r: Array
-    J: Array
+    R: Array  # triangular factor of the Jacobian at x (J = Q R)
+    qtr: Array  # Q^T r at x
     cost: Array
     lam: Array
     nu: Array
@@ -85,18 +86,25 @@ def levenberg_marquardt(
 ) -> SolverReport:
     """Minimise ``0.5 ||fun(x)||^2`` from ``x0``.  Pure; jit/vmap it from outside."""
     jac = jax.jacfwd(fun)
+
+    def factor(x: Array, r: Array) -> tuple[Array, Array]:
+        # Only R and Q^T r enter the step, the predicted reduction and the gradient
+        # (J^T r = R^T Q^T r); the m n rows of J are not kept.
+        Q, R = jnp.linalg.qr(jac(x))
+        return R, Q.T @ r
+
     r0 = fun(x0)
-    J0 = jac(x0)
+    R0, qtr0 = factor(x0, r0)
     cost0 = 0.5 * jnp.dot(r0, r0)
-    col = jnp.linalg.norm(J0, axis=0)
+    col = jnp.linalg.norm(R0, axis=0)  # column norms of J = those of R
     scale0 = jnp.where(col > 0, col, 1.0)
     lam0 = solver.initial_damping * jnp.max(scale0**2)
     floor = 1e-30 * jnp.maximum(r0.size, 1.0)  # data are scaled to unit RMS
 
     state = LMState(
         x=x0,
-        r=r0,
-        J=J0,
+        R=R0,
+        qtr=qtr0,
         cost=cost0,
         lam=lam0,
         nu=jnp.asarray(2.0, x0.dtype),
@@ -114,12 +122,14 @@ def levenberg_marquardt(
         return s.status == _RUNNING
 
     def body(s: LMState) -> LMState:
-        # Damped step from the augmented least-squares problem (QR inside lstsq).
-        A = jnp.concatenate([s.J, jnp.diag(jnp.sqrt(s.lam) * s.scale)], axis=0)
-        b = -jnp.concatenate([s.r, jnp.zeros(n, s.r.dtype)])
+        # Damped step min ||[J; sqrt(lam) D] d + [r; 0]||.  With J = Q R this is
+        # min ||[R; sqrt(lam) D] d + [Q^T r; 0]|| (the part of r off the range of J does
+        # not depend on d): a (2P x P) problem per trial instead of one on all m n rows.
+        A = jnp.concatenate([s.R, jnp.diag(jnp.sqrt(s.lam) * s.scale)], axis=0)
+        b = -jnp.concatenate([s.qtr, jnp.zeros(n, s.qtr.dtype)])
         step = jnp.linalg.lstsq(A, b)[0]
-        Jstep = s.J @ step
-        predicted = -(jnp.dot(s.r, Jstep) + 0.5 * jnp.dot(Jstep, Jstep))
+        Rstep = s.R @ step
+        predicted = -(jnp.dot(s.qtr, Rstep) + 0.5 * jnp.dot(Rstep, Rstep))
         x_new = s.x + step
         r_new = fun(x_new)
         cost_new = 0.5 * jnp.dot(r_new, r_new)
@@ -128,9 +138,8 @@ def levenberg_marquardt(
         rho = jnp.where(predicted > 0, actual / predicted, -1.0)
         accept = finite & (rho > 1e-4)
 
-        J_new = jax.lax.cond(accept, jac, lambda _: s.J, x_new)
+        R_new, qtr = jax.lax.cond(accept, lambda x: factor(x, r_new), lambda _: (s.R, s.qtr), x_new)
         x = jnp.where(accept, x_new, s.x)
-        r = jnp.where(accept, r_new, s.r)
         cost = jnp.where(accept, cost_new, s.cost)
         lam = jnp.where(
             accept,
@@ -138,10 +147,10 @@ def levenberg_marquardt(
             s.lam * s.nu,
         )
         nu = jnp.where(accept, 2.0, 2.0 * s.nu)
-        scale = jnp.maximum(s.scale, jnp.linalg.norm(J_new, axis=0))
+        scale = jnp.maximum(s.scale, jnp.linalg.norm(R_new, axis=0))
 
         it = s.iteration + 1
-        grad = J_new.T @ r
+        grad = R_new.T @ qtr
         gnorm = jnp.max(jnp.abs(grad) / (scale * jnp.sqrt(2.0 * cost) + 1e-300))
         small_step = jnp.linalg.norm(scale * step) <= solver.xtol * (
             jnp.linalg.norm(scale * s.x) + solver.xtol
@@ -161,8 +170,8 @@ def levenberg_marquardt(
         )
         return LMState(
             x=x,
-            r=r,
-            J=J_new,
+            R=R_new,
+            qtr=qtr,
             cost=cost,
             lam=lam,
             nu=nu,
