@@ -1,32 +1,46 @@
-"""Execute every notebook in notebooks/ (stored without outputs) and fail on any error."""
+"""Execute every notebook in notebooks/ (stored without outputs).
+
+The notebooks check their own numbers with ``assert`` against independent
+values (the reference vehicle, a grid search, finite differences): a failed
+assertion is a failed cell, hence a failed test.  This test also requires that
+each notebook asserts something and shows at least one figure inline.
+"""
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 
+import nbclient
+import nbformat
 import pytest
-
-nbformat = pytest.importorskip("nbformat")
-nbclient = pytest.importorskip("nbclient")
 
 NOTEBOOKS = sorted((Path(__file__).parents[1] / "notebooks").glob("*.ipynb"))
 
 
+def test_there_are_notebooks():
+    assert len(NOTEBOOKS) >= 3
+
+
+@pytest.mark.timeout(1500)
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs(path, tmp_path, monkeypatch):
     nb = nbformat.read(path, as_version=4)
-    assert all(not c.get("outputs") for c in nb.cells if c.cell_type == "code"), (
-        f"{path.name} is stored with outputs"
-    )
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(not c.get("outputs") for c in code), f"{path.name} is stored with outputs"
+    assert any("assert " in c.source for c in code), f"{path.name} asserts no number"
     monkeypatch.setenv("GQCAR_NB_OUT", str(tmp_path))
-    monkeypatch.setenv("MPLBACKEND", "Agg")
     client = nbclient.NotebookClient(
-        nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(path.parent)}}
     )
     t0 = time.perf_counter()
-    client.execute()  # raises CellExecutionError on any error
+    client.execute()  # raises CellExecutionError on any error or failed assertion
     print(f"{path.name}: {time.perf_counter() - t0:.1f} s")
-    assert any(tmp_path.iterdir()), "the notebook wrote no figure"
-    assert os.environ["GQCAR_NB_OUT"] == str(tmp_path)
+    images = [
+        o
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.get("outputs", [])
+        if "image/png" in o.get("data", {})
+    ]
+    assert images, f"{path.name} shows no figure inline"

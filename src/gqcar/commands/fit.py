@@ -22,6 +22,9 @@ from pathlib import Path
 
 from gqcar.errors import InputError
 
+INPUT_MODELS = ("measured", "step")
+"""``--input``: the recorded force history, or an ideal step (``gqcar.identify.INPUT_MODELS``)."""
+
 
 def _pairs(text: str) -> int | str:
     if text.strip().lower() == "auto":
@@ -71,8 +74,6 @@ def run(args) -> int:
     n_pairs = _pairs(args.pairs)
     if args.max_pairs < 1:
         raise InputError(f"--max-pairs: expected a positive integer, got {args.max_pairs}")
-    from gqcar.identify import INPUT_MODELS
-
     input_model = args.input.strip().lower()
     if input_model not in INPUT_MODELS:
         raise InputError(f"--input: expected one of {', '.join(INPUT_MODELS)}, got {args.input!r}")
@@ -84,11 +85,12 @@ def run(args) -> int:
     if args.plot is not None and not Path(args.plot).parent.exists():
         raise InputError(f"{args.plot}: directory {Path(args.plot).parent} does not exist")
 
-    from gqcar.identify import fit_step_tests
     from gqcar.io.steptest_csv import atomic_write_text, parse_trigger, read_step_tests
 
     trigger = None if args.trigger is None else parse_trigger(args.trigger)
-    tests = read_step_tests(args.csv, trigger_s=trigger)
+    tests = read_step_tests(args.csv, trigger_s=trigger)  # bad input stops here, before JAX
+    from gqcar.identify import fit_step_tests
+
     for note in getattr(tests, "notes", ()):
         print(f"note: {note}")
     try:

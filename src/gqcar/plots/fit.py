@@ -33,12 +33,18 @@ def _panel(ax, test, curves_t, curves, title: str) -> None:
     ax.set_ylabel("displacement [mm/kN]")
 
 
-def plot_fit(identified, path: str | os.PathLike, tests: Sequence[str] | None = None):
+def plot_fit(identified, path: str | os.PathLike | None, tests: Sequence[str] | None = None):
     """Figure 5 for one fit: per test a panel of the 4 channels, data and fit.
+
+    The fitted curves are the model's response to each test's recorded force
+    history (first-order hold, :meth:`gqcar.modal.ModalModel.response`), per
+    newton of the nominal step, so that a rig's rise and sag show in the fit as
+    they do in the data.
 
     Args:
         identified: :class:`gqcar.identify.Identified`.
-        path: image file (written atomically).
+        path: image file (written atomically), or None to return the Figure
+            (e.g. to show it in a notebook).
         tests: corners of the tests to draw (default: all fitted tests).
     """
     names = tuple(tests) if tests is not None else identified.tests.excited
@@ -48,15 +54,15 @@ def plot_fit(identified, path: str | os.PathLike, tests: Sequence[str] | None = 
     f = identified.fit
     for ax, e in zip(axes.flat, names, strict=False):
         test = identified.tests[e]
-        tt = np.linspace(0.0, float(test.time_s[-1]), 600)
-        curves = identified.model.step_response(tt)[CORNERS.index(e)]
+        tt = np.asarray(test.time_s, float)
+        curves = identified.model.response(tt, test.force_N, e) / test.step_force_N
         _panel(ax, test, tt, curves, f"step force at {e} (j = {f.n_pairs})")
     for ax in list(axes.flat)[len(names) :]:
         ax.set_visible(False)
     handles, labels = axes.flat[0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=len(CORNERS) * 2, fontsize="small")
     fig.suptitle("step-test data (markers) and shared-pole fit (lines)")
-    return savefig(fig, path)
+    return fig if path is None else savefig(fig, path)
 
 
 def plot_fit_orders(
