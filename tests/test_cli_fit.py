@@ -1,4 +1,4 @@
-"""``gqcar fit`` and ``simulate`` in-process via ``gqcar.cli.main`` (CONTRACT section 3-4)."""
+"""``gqcar fit`` and ``simulate`` in-process via ``gqcar.cli.main`` (docs/formats.md §3-4)."""
 
 from __future__ import annotations
 

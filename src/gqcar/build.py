@@ -245,7 +245,7 @@ class BuildResult:
 
     # ------------------------------------------------------------- output
     def to_result_json(self) -> dict:
-        """RESULT.json (CONTRACT section 4, plus poles, quarter car, settings)."""
+        """RESULT.json (docs/formats.md section 5, plus poles, quarter car, settings)."""
         qc = self.quarter_car
         qc_modes = modes_of(qc.state_space())
         return {
