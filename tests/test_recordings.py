@@ -133,6 +133,7 @@ def test_bundled_hydraulic_recording(hydraulic):
 # --------------------------------------------------------------------------- the fit
 
 
+@pytest.mark.validation
 def test_defaults_recover_body_modes_and_g11(recording_fit, ref, car):
     rec, tests, ident = recording_fit
     e = np.abs(body_mode_errors(ident.fit.poles, ref))
@@ -142,6 +143,7 @@ def test_defaults_recover_body_modes_and_g11(recording_fit, ref, car):
     assert g_ii_error(ident.model, ref, car) < G_TOL
 
 
+@pytest.mark.validation
 def test_bundled_hydraulic_fit_and_model_json(hydraulic_fit, ref, car):
     e = np.abs(body_mode_errors(hydraulic_fit.fit.poles, ref))
     assert np.all(e < BODY_TOL), e
@@ -157,6 +159,7 @@ def test_bundled_hydraulic_fit_and_model_json(hydraulic_fit, ref, car):
     assert "measured force history" in text and "rise 10-90 %" in text
 
 
+@pytest.mark.validation
 def test_order6_reduction_below_the_frame_mode(hydraulic_fit, ref, car):
     from gqcar.build import build
 
@@ -168,6 +171,7 @@ def test_order6_reduction_below_the_frame_mode(hydraulic_fit, ref, car):
     assert np.max(np.abs(red - exact)) / np.max(np.abs(exact)) <= G_TOL
 
 
+@pytest.mark.validation
 def test_half_path_within_three_percent(hydraulic, ref, car):
     half = StepTests((hydraulic["FL"], hydraulic["RL"]))
     ident = fit_step_tests(half, max_pairs=MAX_PAIRS)
@@ -176,6 +180,7 @@ def test_half_path_within_three_percent(hydraulic, ref, car):
     assert g_ii_error(ident.model, ref, car) < G_TOL
 
 
+@pytest.mark.validation
 def test_step_input_on_hydraulic_data_is_biased(hydraulic, hydraulic_fit, ref):
     """The reason for the measured input: the ideal-step model on the same data is off."""
     step = fit_step_tests(hydraulic, hydraulic_fit.fit.n_pairs, input="step")
@@ -185,6 +190,7 @@ def test_step_input_on_hydraulic_data_is_biased(hydraulic, hydraulic_fit, ref):
     assert e_step > 3 * e_meas and e_step > 0.02
 
 
+@pytest.mark.validation
 def test_ideal_step_same_or_better_than_before(ref, car):
     tests = ref.step_tests(dt_s=0.02, duration_s=1.5)
     new = fit_step_tests(tests, max_pairs=MAX_PAIRS)

@@ -75,11 +75,10 @@ def plot_fit_orders(
     """Figure 5 with j = 1, 2, 3: one row per order, one column per test (paper: two tests).
 
     The fits use the paper's setting (no x(0)/x'(0) constraints, reciprocity).
+    Without ``path`` the Figure is returned (e.g. to show it in a notebook).
     """
     from gqcar.identify import fit_step_tests
 
-    if path is None:
-        raise ValueError("plot_fit_orders needs a path to write the figure to")
     corners = [c for c in corners if c in tests.excited]
     fig, axes = subplots(len(orders), len(corners))
     for r, j in enumerate(orders):
@@ -92,4 +91,4 @@ def plot_fit_orders(
     handles, labels = axes[0, 0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="outside lower center", ncol=len(CORNERS) * 2, fontsize="small")
     fig.suptitle("Figure 5: fitted displacement responses for j = " + ", ".join(map(str, orders)))
-    return savefig(fig, path)
+    return fig if path is None else savefig(fig, path)
