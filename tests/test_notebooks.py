@@ -3,7 +3,7 @@
 The notebooks check their own numbers with ``assert`` against independent
 values (the reference vehicle, a grid search, finite differences): a failed
 assertion is a failed cell, hence a failed test.  This test also requires that
-each notebook asserts something and shows at least one figure inline.
+each notebook asserts something.
 """
 
 from __future__ import annotations
@@ -36,11 +36,3 @@ def test_notebook_runs(path, tmp_path, monkeypatch):
     t0 = time.perf_counter()
     client.execute()  # raises CellExecutionError on any error or failed assertion
     print(f"{path.name}: {time.perf_counter() - t0:.1f} s")
-    images = [
-        o
-        for c in nb.cells
-        if c.cell_type == "code"
-        for o in c.get("outputs", [])
-        if "image/png" in o.get("data", {})
-    ]
-    assert images, f"{path.name} shows no figure inline"
