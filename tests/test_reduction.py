@@ -238,8 +238,9 @@ def test_nonminimal_badly_scaled_realisation():
 
 # --------------------------------------------------------- python-control cross-check
 def test_against_python_control_slycot():
-    pytest.importorskip("slycot")
-    control = pytest.importorskip("control")
+    import control  # test dependency (pyproject [test]); slycot supplies its gramians
+
+    assert control.slycot_check(), "python-control is installed without slycot"
     sys = _rss(12, 13)
     csys = control.ss(sys.A, sys.B, sys.C, sys.D)
     hsv_ref = control.hsvd(csys)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -228,7 +229,7 @@ def test_cli_bad_road_options(files, capsys, toml, extra, match):
     assert main([*argv, "-o", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1
-    assert pytest.importorskip("re").search(match, err), err
+    assert re.search(match, err), err
     assert not out.exists()
 
 
