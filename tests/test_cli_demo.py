@@ -230,19 +230,27 @@ def test_readme_python_example():
     assert missing == []
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="gqcar.study wheel_hop_hz (participation score) picks 12.50 Hz on the j = 5 fit, "
-    "1.1 % off the reference's 12.36 Hz, where gqcar.validation's full-order hop (pole "
-    "nearest eq. 27) is 0.01 % off: Table 4's 'full G' column disagrees with the README",
-)
 def test_demo_table4_full_order_hop(demo, reference):
-    """Table 4's full-order column at 100 %: README documents the full-order hop to 0.01 %."""
+    """Table 4's full-order column, every row: README documents the full-order hop to 0.01 %.
+
+    The full-order hop is the mode with the largest kinetic-energy share in the
+    wheel's unsprung mass (``gqcar.hop``), the reference's own definition; the
+    four hop modes lie within 12.36-12.50 Hz, so a wrong pick is >= 0.09 % off
+    (0.8 % between the two modes of the front axle at 75 %).
+    """
+    from gqcar.io.car_toml import apply_override
+
     _, text, _ = demo
     vehicle, car = reference
-    row = next(line for line in text.splitlines() if re.match(r"\s+45\.00\s+100%", line))
-    cols = row.split()
-    full_g, ref = float(cols[4]), float(cols[5])
-    assert ref == pytest.approx(vehicle.wheel_hop_hz(car, "FL"), abs=0.005)
-    # twice 0.01 %, or the printed rounding (2 decimals) where that is larger
-    assert full_g == pytest.approx(ref, abs=max(2e-4 * ref, 0.0075))
+    rows = {
+        int(m.group(1)): line.split()
+        for line in text.splitlines()
+        if (m := re.match(r"\s+\d+\.\d\d\s+(75|100|125)%\s", line))
+    }
+    assert sorted(rows) == [75, 100, 125]
+    for pct, cols in rows.items():
+        full_g, ref = float(cols[4]), float(cols[5])
+        c = apply_override(car, "unsprung.mass_kg.front", 45.0 * pct / 100.0)
+        assert ref == pytest.approx(vehicle.wheel_hop_hz(c, "FL"), abs=0.005), pct
+        # twice 0.01 %, plus the two printed roundings (2 decimals, 0.005 each)
+        assert full_g == pytest.approx(ref, abs=2e-4 * ref + 0.01), pct

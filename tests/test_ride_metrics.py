@@ -187,11 +187,10 @@ def test_ride_function_gradient(model):
     import jax.numpy as jnp
 
     from gqcar.ride.metrics import ride_function
-    from gqcar.ride.response import corner_parameters
 
     car = _car()
     f = ride_function(model, car.geometry, [20.0], RoadSpec("C"), n_points=801)
-    p0 = corner_parameters(car)
+    p0 = car.corner_arrays()
 
     def objective(c_front):
         c = jnp.asarray(p0.c_new).at[:2].set(c_front)

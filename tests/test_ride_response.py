@@ -25,7 +25,6 @@ from gqcar.quarter_car import QuarterCar
 from gqcar.reference import fox_like
 from gqcar.ride.response import (
     CornerParameters,
-    corner_parameters,
     outputs_from_receptance,
     quarter_car_outputs,
     vehicle_outputs,
@@ -48,7 +47,7 @@ def test_body_displacement_equals_chain_G():
     _, model = syn.paper_body_model(seed=1)
     car = paper_baseline()
     with numerics():
-        got = _np(vehicle_outputs(model, corner_parameters(car), S))
+        got = _np(vehicle_outputs(model, car.corner_arrays(), S))
     ref = chain_frequency_response(model, car, S, stage="G")
     assert syn.relative_error(got["body_displacement"], ref) < 1e-10
 
@@ -92,7 +91,7 @@ def test_every_output_equals_reference_full_car():
     car = paper_baseline()
     H = ref.receptance(S)  # exact body on the test suspension
     with numerics():
-        got = _np(outputs_from_receptance(H, corner_parameters(car), S))
+        got = _np(outputs_from_receptance(H, car.corner_arrays(), S))
     exact = _full_car_outputs(ref, car, S)
     # the reference's accuracy floor is ~2e-11 relative (cond(K + Ks) ~ 3e6)
     for name, val in exact.items():
@@ -106,7 +105,7 @@ def _decoupled_receptance(m_s, k, c, s):
 
 def test_decoupled_body_is_four_quarter_cars():
     car = paper_baseline()
-    p = corner_parameters(car)
+    p = car.corner_arrays()
     m_s = np.array([130.0, 131.0, 145.0, 146.0])
     H = _decoupled_receptance(m_s, p.k_old, p.c_old, S)
     with numerics():
@@ -133,7 +132,7 @@ def test_dc_limits():
     car = paper_baseline()
     s0 = np.array([0.0j])
     with numerics():
-        o = _np(outputs_from_receptance(ref.receptance(s0), corner_parameters(car), s0))
+        o = _np(outputs_from_receptance(ref.receptance(s0), car.corner_arrays(), s0))
     ones = np.ones(4)
     np.testing.assert_allclose(o["body_displacement"][0].real @ ones, ones, rtol=1e-9)
     np.testing.assert_allclose(o["unsprung_displacement"][0].real @ ones, ones, rtol=1e-9)
@@ -148,7 +147,7 @@ def test_differentiable_in_the_suspension():
     car = paper_baseline()
     s = np.array([2j * np.pi * 2.0, 2j * np.pi * 11.0])
     H = ref.receptance(s)
-    p0 = corner_parameters(car)
+    p0 = car.corner_arrays()
 
     def f(c_fl):
         c = jnp.asarray(p0.c_new).at[0].set(c_fl)

@@ -31,7 +31,7 @@ from gqcar.chain import ground_to_body
 from gqcar.params import CarParameters, Geometry, paper_baseline
 from gqcar.receptance import receptance_frequency_response
 from gqcar.ride.metrics import RoadSpec, ride
-from gqcar.ride.response import corner_parameters, outputs_from_receptance
+from gqcar.ride.response import outputs_from_receptance
 from gqcar.ride.road import ISO8608_GD_N0_M3, Coherence, input_cross_spectrum, random_profile
 
 _spec = importlib.util.spec_from_file_location(
@@ -84,9 +84,7 @@ def simulation():
 def _line_transfers(model, car, n):
     s = 2j * math.pi * V * n
     with numerics():
-        o = outputs_from_receptance(
-            receptance_frequency_response(model, s), corner_parameters(car), s
-        )
+        o = outputs_from_receptance(receptance_frequency_response(model, s), car.corner_arrays(), s)
         return [
             np.asarray(x) for x in (o.body_acceleration, o.body_displacement, o.suspension_travel)
         ]

@@ -345,3 +345,46 @@ def test_cli(tmp_path, model, capsys):
     assert main(["study", str(mj), toml, "--vary", "suspension.nope.front=1", "-o", str(bad)]) == 2
     assert "suspension.nope.front" in capsys.readouterr().err
     assert not bad.exists()
+
+
+@pytest.fixture(scope="module")
+def reference_body():
+    """The reference vehicle's exact body block (forces at B1..B4 -> displacements)."""
+    from gqcar.chain import BodyMatrices
+    from gqcar.reference import fox_like
+
+    vehicle = fox_like()
+    ss = vehicle.body_state_space()
+    return vehicle, BodyMatrices(ss.A, ss.B, ss.C, None)
+
+
+@pytest.mark.parametrize("wheel", ["FL", "RL"])
+def test_full_order_hop_is_the_reference_vehicles(reference_body, wheel):
+    """With the exact body, G is the reference's full car: the same hop mode, to rounding.
+
+    The reference picks by kinetic energy over its mass matrix; the study knows only the
+    body's mass line.  The four hop modes lie within 1.1 % (12.36-12.50 Hz) and the two
+    of one axle within 0.8 % (in phase / in antiphase), so a wrong pick is >= 0.09 % off;
+    the eigenvalues of the two realisations agree to ~1e-12 (measured 4e-14).
+    """
+    from gqcar.hop import full_order_wheel_hop_mode
+    from gqcar.io.car_toml import default_car_path, read_car
+
+    vehicle, body = reference_body
+    car = read_car(default_car_path())
+    key = f"unsprung.mass_kg.{'front' if wheel[0] == 'F' else 'rear'}"
+    res = run_study(
+        body,
+        car,
+        [(key, ["75%", "125%"])],
+        wheel=wheel,
+        reduce=False,
+        freq_hz=np.array([1.0, 10.0]),
+        t_s=np.array([0.0, 1e-3]),
+    )
+    exact = [vehicle.wheel_hop_hz(c, wheel) for c in res.cars]
+    np.testing.assert_allclose(res.wheel_hop_hz, exact, rtol=1e-9)
+    mirror = {"FL": "FR", "RL": "RR"}[wheel]  # the numpy picker, at the mirrored corner
+    assert full_order_wheel_hop_mode(body, res.cars[0], mirror).frequency_hz == pytest.approx(
+        vehicle.wheel_hop_hz(res.cars[0], mirror), rel=1e-9
+    )

@@ -94,7 +94,7 @@ import numpy as np
 from expfit._numerics import in_numerics
 from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
-from gqcar.params import CarParameters, Suspension, Unsprung
+from gqcar.params import CarParameters, CornerParameters, Suspension, Unsprung
 from gqcar.receptance import receptance_frequency_response, receptance_state_space
 
 Stage = Literal["H", "Hf", "Hn", "G"]
@@ -105,8 +105,10 @@ __all__ = [
     "OUTPUT_GROUPS",
     "VehicleOutputs",
     "VehicleStateSpace",
+    "PointwiseChain",
     "body_state_space",
     "chain_frequency_response",
+    "chain_from_receptance",
     "chain_matrices",
     "dc_gain",
     "ground_to_body",
@@ -571,9 +573,7 @@ def ground_to_body_hn(
 
 
 def _g_numpy(b: BodyMatrices, car: CarParameters):
-    ko, co = _susp(car.test)
-    kn, cn = _susp(car.suspension)
-    mu, kt, ct = _unsp(car.unsprung)
+    ko, co, kn, cn, mu, kt, ct = car.corner_arrays()
     A, B, C, D = _np(_chain_jit(b, ko, co, kn, cn, mu, kt, ct))
     if b.D is not None:
         nb = b.A.shape[0]
@@ -726,9 +726,7 @@ def vehicle_state_space(
     :func:`ground_to_body`.
     """
     b = _as_body(model_or_body)
-    ko, co = _susp(car.test)
-    kn, cn = _susp(car.suspension)
-    mu, kt, ct = _unsp(car.unsprung)
+    ko, co, kn, cn, mu, kt, ct = car.corner_arrays()
     A, B, C, D, D1 = (m.copy() for m in _np(_vehicle_jit(b, ko, co, kn, cn, mu, kt, ct)))
     nb = b.A.shape[0]
     Dz = np.zeros((4, 4)) if b.D is None else np.asarray(b.D)
@@ -797,37 +795,57 @@ def vehicle_outputs(
 # ------------------------------------------------------------- frequency domain
 
 
-def _dyn(k: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Diagonals of D(s) = K + C s (eq. 14): (len(s), 4)."""
-    return k[None, :] + c[None, :] * s[:, None]
+class PointwiseChain(NamedTuple):
+    """The chain at each point ``s`` (eq. 16-25): :func:`chain_from_receptance`.
+
+    ``Hf``, ``Hn``, ``G`` and ``unsprung`` are (..., F, 4, 4); ``unsprung`` is the
+    unsprung displacement per metre of ground input, ``T_u = A G - B``
+    (eq. 21-22: ``X_u = A X - B U_g``); ``tyre`` the tyre's ``D_t(s) = K_t + C_t s``
+    (..., F, 4), N/m.
+    """
+
+    Hf: np.ndarray
+    Hn: np.ndarray
+    G: np.ndarray
+    unsprung: np.ndarray
+    tyre: np.ndarray
 
 
-def _chain_from_h(H: np.ndarray, car: CarParameters, s: np.ndarray, stage="G", with_unsprung=False):
-    ko, co = _susp(car.test)
-    kn, cn = _susp(car.suspension)
-    do = _dyn(ko, co, s)
-    dn = _dyn(kn, cn, s)
-    eye = np.eye(4)
-    # Hf = (H^-1 - Do + Dn)^-1 = (I + H (Dn - Do))^-1 H   (eq. 16)
-    Hf = np.linalg.solve(eye + H * (dn - do)[:, None, :], H)
-    if stage == "Hf":
-        return Hf
-    Hn = Hf * dn[:, None, :]  # eq. 18: Hf @ diag(Dn)
-    if stage == "Hn":
-        return Hn
-    m_u, kt, ct = _unsp(car.unsprung)
-    dt = _dyn(kt, ct, s)
-    cw = m_u[None, :] * s[:, None] ** 2 + dn + dt  # eq. 21: diagonal
+def chain_from_receptance(H, p: CornerParameters, s) -> PointwiseChain:
+    """The paper's formulas (eq. 16, 18, 21-25) at each point, from ``H`` (..., F, 4, 4).
+
+    ``s`` (..., F) complex (rad/s); ``p`` per-corner SI arrays
+    (:meth:`gqcar.params.CarParameters.corner_arrays`) broadcasting against
+    ``(..., 4)``.  Four-by-four complex solves per point, no inverses.  Numpy in,
+    numpy out; with any JAX array among the inputs it is ``jax.numpy`` and
+    traceable (differentiable w.r.t. ``p``, vmappable over variants; call it
+    inside ``expfit.numerics()`` for float64).
+    """
+    xp = jnp if any(isinstance(a, jax.Array) for a in (H, s, *p)) else np
+    H = xp.asarray(H)
+    s = xp.asarray(s)[..., None]  # (..., F, 1) against the corner axis
+    do = p.k_old + p.c_old * s  # eq. 14
+    dn = p.k_new + p.c_new * s
+    dt = p.k_t + p.c_t * s
+    eye = xp.eye(4)
+    Hf = xp.linalg.solve(eye + H * (dn - do)[..., None, :], H)  # eq. 16
+    Hn = Hf * dn[..., None, :]  # eq. 18: Hf @ diag(Dn)
+    cw = p.m_u * s**2 + dn + dt  # eq. 21: diagonal
     a = dn / cw  # eq. 23
     b = -dt / cw
     # G = (A - Hn^-1)^-1 B = Hn (A Hn - I)^-1 B   (eq. 25)
-    AHn = a[:, :, None] * Hn
-    G = Hn @ np.linalg.solve(AHn - eye, np.broadcast_to(eye, Hn.shape) * b[:, None, :])
+    G = Hn @ xp.linalg.solve(a[..., :, None] * Hn - eye, eye * b[..., None, :])
+    Tu = a[..., :, None] * G - eye * b[..., None, :]  # eq. 21-22 (diagonal A, B)
+    return PointwiseChain(Hf, Hn, G, Tu, dt)
+
+
+def _chain_from_h(H: np.ndarray, car: CarParameters, s: np.ndarray, stage="G", with_unsprung=False):
+    ch = chain_from_receptance(H, car.corner_arrays(), s)
+    if stage in ("Hf", "Hn"):
+        return getattr(ch, stage)
     if not with_unsprung:
-        return G
-    # eq. 21-22: U_t = A X - B U_g (diagonal A, B)
-    Xu = a[:, :, None] * G - b[:, :, None] * eye
-    return G, Xu, dt
+        return ch.G
+    return ch.G, ch.unsprung, ch.tyre
 
 
 def chain_frequency_response(

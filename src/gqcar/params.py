@@ -8,7 +8,7 @@ N s/m and kg.  The conversion happens in exactly one place,
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 if TYPE_CHECKING:
     import numpy as np
@@ -65,6 +65,26 @@ class Geometry:
     track_m: float
 
 
+class CornerParameters(NamedTuple):
+    """Per-corner SI parameters, each (..., 4) in corner order FL, FR, RL, RR.
+
+    ``k_old, c_old``: test suspension (D_o, N/m, N s/m); ``k_new, c_new``: new
+    suspension (D_n); ``m_u`` (kg), ``k_t``, ``c_t``: unsprung mass and tyre
+    (eq. 14, 19-25).  The field order is the argument order of
+    :func:`gqcar.chain.chain_matrices`, so ``chain_matrices(body, *p)`` works.
+    Numpy arrays from :meth:`CarParameters.corner_arrays`; any array type (e.g.
+    traced JAX arrays, or stacked ``(N, 4)`` variants) in the traceable code.
+    """
+
+    k_old: np.ndarray
+    c_old: np.ndarray
+    k_new: np.ndarray
+    c_new: np.ndarray
+    m_u: np.ndarray
+    k_t: np.ndarray
+    c_t: np.ndarray
+
+
 @dataclass(frozen=True)
 class CarParameters:
     """Everything the chain H -> Hf -> Hn -> G needs besides the fitted H(s).
@@ -82,6 +102,18 @@ class CarParameters:
 
     def replace(self, **changes) -> CarParameters:
         return replace(self, **changes)
+
+    def corner_arrays(self) -> CornerParameters:
+        """The (4,) SI numpy arrays of the test and new suspension and the wheels."""
+        return CornerParameters(
+            self.test.stiffness_N_per_m.per_corner(),
+            self.test.damping_Ns_per_m.per_corner(),
+            self.suspension.stiffness_N_per_m.per_corner(),
+            self.suspension.damping_Ns_per_m.per_corner(),
+            self.unsprung.mass_kg.per_corner(),
+            self.unsprung.tyre_stiffness_N_per_m.per_corner(),
+            self.unsprung.tyre_damping_Ns_per_m.per_corner(),
+        )
 
 
 def paper_baseline() -> CarParameters:

@@ -69,6 +69,7 @@ from gqcar.corners import CORNERS
 from gqcar.errors import InputNote
 
 __all__ = [
+    "INPUT_MODELS",
     "ForceDefect",
     "ForceProblem",
     "ForceStats",
@@ -77,6 +78,10 @@ __all__ = [
     "analyse_force",
     "force_noise_N",
 ]
+
+INPUT_MODELS = ("measured", "step")
+"""How a fit models each test's force (``gqcar.identify.fit_step_tests(input=...)``,
+``gqcar fit --input``): the recorded force history, or an ideal step of the nominal force."""
 
 Z_NOISE = 6.0
 MIN_STEP_TO_NOISE = 10.0

@@ -44,14 +44,14 @@ so it compiles once) and calls ``progress(done, total)`` after each.
 What is reported (the reduction)
 --------------------------------
 * ``wheel_hop_hz``: always, from the **full-order** poles of G: the complex pole
-  whose eigenvector has the largest unsprung participation at the wheel,
-  ``score = |x_u,i| / max_j |x_u,j| * |x_u,i| / (|x_u,i| + |x_i|)`` (``x_u`` are
-  the unsprung-mass states of the chain, ``x_i`` the body point), reported as the
-  undamped natural frequency ``|lambda| / 2 pi`` -- the definition of
+  whose mode shape is dominated by the unsprung mass at the wheel
+  (:mod:`gqcar.hop`: the largest share of the mode's kinetic energy in that
+  unsprung mass, the body's from its mass line), reported as the undamped
+  natural frequency ``|lambda| / 2 pi`` -- the definition of
   :meth:`gqcar.reference.ReferenceVehicle.wheel_hop_hz`.
 * ``wheel_hop_reduced_hz``: the wheel-hop pole of the balanced reduced model of
   ``G_ii`` of order ``order`` (:func:`gqcar.lti.reduction.balred`, 'MatchDC'; the pair
-  nearest the eq. (27) estimate, :func:`gqcar.build.wheel_hop_mode_near`) -- the
+  nearest the eq. (27) estimate, :func:`gqcar.lti.modes.wheel_hop_mode`) -- the
   number ``gqcar build`` reports.  balred is numpy (two Lyapunov solves per
   variant, ~3 ms), so it runs only when ``reduce=True`` or, with ``reduce="auto"``, for at most
   :data:`REDUCE_AUTO_MAX` variants; otherwise the column is NaN and
@@ -96,12 +96,14 @@ from expfit._numerics import numerics
 from gqcar.chain import BodyMatrices, body_state_space, chain_matrices
 from gqcar.corners import CORNERS, corner_index
 from gqcar.errors import InputError
+from gqcar.hop import body_energy_weights, wheel_hop_scores
 from gqcar.io.car_toml import apply_override, check_plausible, get_value
+from gqcar.lti.modes import modes_of, wheel_hop_mode
 from gqcar.lti.reduction import balred
 from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
-from gqcar.quarter_car import QuarterCar, modes_of
+from gqcar.quarter_car import QuarterCar
 
 if TYPE_CHECKING:
     from gqcar.ride.metrics import RideResult, RoadSpec
@@ -341,29 +343,13 @@ def default_time_grid(duration_s: float = 3.0, dt_s: float = 0.002) -> np.ndarra
 
 def _param_arrays(cars: Sequence[CarParameters]) -> np.ndarray:
     """(N, 7, 4) SI per-corner parameters in :func:`chain_matrices` order."""
-    return np.stack(
-        [
-            np.stack(
-                [
-                    c.test.stiffness_N_per_m.per_corner(),
-                    c.test.damping_Ns_per_m.per_corner(),
-                    c.suspension.stiffness_N_per_m.per_corner(),
-                    c.suspension.damping_Ns_per_m.per_corner(),
-                    c.unsprung.mass_kg.per_corner(),
-                    c.unsprung.tyre_stiffness_N_per_m.per_corner(),
-                    c.unsprung.tyre_damping_Ns_per_m.per_corner(),
-                ]
-            )
-            for c in cars
-        ]
-    )
+    return np.stack([np.stack(c.corner_arrays()) for c in cars])
 
 
-def _one_variant(body, p, i, s, t):
+def _one_variant(body, weights, p, i, s, t):
     """Everything about G_ii of one variant (traced; see module docstring)."""
     A, B, C, Dg = chain_matrices(body, *(p[k] for k in range(7)))
     d = Dg[i, i]  # nonzero only with a static compliance on a corner with unchanged damping
-    nb = A.shape[0] - 8
     b = jax.lax.dynamic_index_in_dim(B, i, axis=1, keepdims=False)
     c = jax.lax.dynamic_index_in_dim(C, i, axis=0, keepdims=False)
     lam, V = jnp.linalg.eig(A)
@@ -374,20 +360,15 @@ def _one_variant(body, p, i, s, t):
     y = jnp.real(jnp.sum((r / lam)[None, :] * (jnp.exp(t[:, None] * lam[None, :]) - 1.0), axis=1))
     y = y + d
     dc = d - c @ jnp.linalg.solve(A, b)
-    # unsprung participation of each mode at wheel i (x_u states are n-8..n-5)
-    xu = jnp.abs(V[nb : nb + 4, :])
-    xui = jax.lax.dynamic_index_in_dim(xu, i, axis=0, keepdims=False)
-    xi = jnp.abs(cv)
-    score = xui / jnp.maximum(jnp.max(xu, axis=0), 1e-300) * xui / (xui + xi + 1e-300)
-    score = jnp.where(jnp.imag(lam) > 0.0, score, -1.0)
+    score = wheel_hop_scores(lam, V, C, weights, p[4], i)  # gqcar.hop: the full-order hop
     return H, y, dc, lam, score, A, b, c
 
 
 @jax.jit
-def _kernel(body, params, i, s, t):
+def _kernel(body, weights, params, i, s, t):
     # vmapped in groups of LANES inside a sequential lax.map: one wide vmap of the
     # eigen-decomposition over a whole chunk has been seen to hang XLA's CPU runtime
-    return jax.lax.map(lambda p: _one_variant(body, p, i, s, t), params, batch_size=LANES)
+    return jax.lax.map(lambda p: _one_variant(body, weights, p, i, s, t), params, batch_size=LANES)
 
 
 # ----------------------------------------------------------------------------- features
@@ -754,6 +735,7 @@ def run_study(
     with numerics():
         body = model if isinstance(model, BodyMatrices) else body_state_space(model)
         body_j = tuple(None if m is None else jnp.asarray(m) for m in body)
+        weights = jnp.asarray(body_energy_weights(body))
         P = _param_arrays(cars)
         s = jnp.asarray(2j * np.pi * freq_hz)
         tj = jnp.asarray(t_s)
@@ -764,7 +746,7 @@ def run_study(
             n_real = block.shape[0]
             if n_real < chunk:  # pad: one compiled shape
                 block = np.concatenate([block, np.repeat(block[-1:], chunk - n_real, axis=0)])
-            res = _kernel(body_j, jnp.asarray(block), i, s, tj)
+            res = _kernel(body_j, weights, jnp.asarray(block), i, s, tj)
             outs.append([np.asarray(x)[:n_real] for x in res])
             if progress is not None and last == "kernel":
                 progress(start + n_real, N)
@@ -781,13 +763,11 @@ def run_study(
     t2 = time.perf_counter()
     hop_r = np.full(N, np.nan)
     if do_reduce:
-        from gqcar.build import wheel_hop_mode_near
-
         for v in range(N):
             g = StateSpace(A[v], b[v][:, None], c[v][None, :], np.zeros((1, 1)))
             try:
                 modes = modes_of(balred(g, order).reduced.poles())
-                hop_r[v] = wheel_hop_mode_near(
+                hop_r[v] = wheel_hop_mode(
                     modes, QuarterCar.from_car(cars[v], wheel).wheel_hop_eq27_hz()
                 ).frequency_hz
             except ValueError:

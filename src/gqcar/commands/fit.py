@@ -21,9 +21,7 @@ import json
 from pathlib import Path
 
 from gqcar.errors import InputError
-
-INPUT_MODELS = ("measured", "step")
-"""``--input``: the recorded force history, or an ideal step (``gqcar.identify.INPUT_MODELS``)."""
+from gqcar.steptests import INPUT_MODELS  # light: no JAX for --help
 
 
 def _pairs(text: str) -> int | str:

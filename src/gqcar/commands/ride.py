@@ -27,9 +27,13 @@ import json
 import math
 from pathlib import Path
 
+from gqcar.commands.road_options import (
+    add_road_arguments,
+    check_points,
+    check_road,
+    require_geometry,
+)
 from gqcar.errors import InputError
-
-COHERENCES = ("independent", "coherent", "isotropic")
 
 
 def add_parser(subparsers) -> None:
@@ -41,37 +45,13 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("model", help="MODEL.json from `gqcar fit`")
     p.add_argument("car", help="car parameters TOML with a [geometry] table")
-    p.add_argument("--road", default=None, help="ISO 8608 class A..H")
     p.add_argument(
         "--profile", default=None, metavar="CSV", help="measured road profile instead of --road"
     )
     p.add_argument("--dt", type=float, default=1e-3, help="time step with --profile (s)")
-    p.add_argument("--speed", required=True, help="speed(s) in m/s, comma separated")
-    p.add_argument(
-        "--coherence",
-        default="independent",
-        help="left-right coherence: independent (default), coherent or isotropic",
-    )
-    p.add_argument("--points", type=int, default=None, help="frequency grid points (default 2001)")
+    add_road_arguments(p, only_with_road=False, road_help="ISO 8608 class A..H")
     p.add_argument("-o", "--output", required=True, metavar="DIR", help="output directory")
     p.set_defaults(run=run)
-
-
-def parse_speeds(text: str) -> list[float]:
-    """``"10,20,30"`` -> [10.0, 20.0, 30.0]; InputError for anything but positive numbers."""
-    out = []
-    for part in str(text).split(","):
-        part = part.strip()
-        try:
-            v = float(part)
-        except ValueError:
-            v = math.nan
-        if not math.isfinite(v) or v <= 0:
-            raise InputError(
-                f"--speed: {part!r} is not a positive speed in m/s (e.g. --speed 10,20,30)"
-            )
-        out.append(v)
-    return out
 
 
 def format_table(result, variant: int = 0) -> str:
@@ -115,26 +95,17 @@ def format_table(result, variant: int = 0) -> str:
 def run(args) -> int:
     from gqcar.io.car_toml import read_car
     from gqcar.io.model_json import check_static_compliance, read_model
-    from gqcar.ride.road import Coherence, road_class
 
     model = read_model(args.model)
     car = read_car(args.car)
     check_static_compliance(model, car, str(args.model))  # the same plausibility as build
-    if car.geometry is None:
-        raise InputError(
-            f"{args.car}: geometry: missing table [geometry] with wheelbase_m and track_m "
-            "(metres), needed by `gqcar ride`"
-        )
+    require_geometry(car, args.car, "gqcar ride")
     if (args.road is None) == (args.profile is None):
         raise InputError("give either --road A..H (ISO 8608) or --profile ROAD.csv, not both")
-    if args.road is not None:
-        road_class(args.road)  # InputError for anything but A..H
-    coherence = Coherence.parse(args.coherence)
-    speeds = parse_speeds(args.speed)
+    coherence, speeds = check_road(args.road, args.coherence, args.speed)
     if not (math.isfinite(args.dt) and 0 < args.dt <= 0.01):
         raise InputError(f"--dt: must be a time step in s, > 0 and <= 0.01, got {args.dt}")
-    if args.points is not None and args.points < 3:
-        raise InputError(f"--points: must be an integer >= 3, got {args.points}")
+    check_points(args.points)
     out = Path(args.output)
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: exists and is not a directory")

@@ -36,6 +36,12 @@ from __future__ import annotations
 import argparse
 import sys
 
+from gqcar.commands.road_options import (
+    add_road_arguments,
+    check_points,
+    check_road,
+    require_geometry,
+)
 from gqcar.errors import InputError
 
 MAX_DRAWN = 12
@@ -66,22 +72,11 @@ def add_parser(subparsers) -> None:
         action="store_true",
         help="reduce every variant (default: only up to 256 variants; ~3 ms each)",
     )
-    p.add_argument(
-        "--road",
-        default=None,
-        metavar="CLASS",
-        help="ISO 8608 road class A..H: add the ride metrics (needs [geometry] in CAR.toml)",
-    )
-    p.add_argument(
-        "--speed", default=None, help="with --road: speed(s) in m/s, comma separated (default 20)"
-    )
-    p.add_argument(
-        "--coherence",
-        default=None,
-        help="with --road: left-right coherence independent (default), coherent or isotropic",
-    )
-    p.add_argument(
-        "--points", type=int, default=None, help="with --road: frequency grid points (default 2001)"
+    add_road_arguments(
+        p,
+        only_with_road=True,
+        road_metavar="CLASS",
+        road_help="ISO 8608 road class A..H: add the ride metrics (needs [geometry] in CAR.toml)",
     )
     p.add_argument(
         "-o", "--output", required=True, metavar="DIR", help="output folder (created if missing)"
@@ -119,20 +114,11 @@ def _ride_settings(args, car):
                 "ISO 8608 road), e.g. --road C"
             )
         return None, None
-    from gqcar.commands.ride import parse_speeds
     from gqcar.ride.metrics import RoadSpec
-    from gqcar.ride.road import Coherence, road_class
 
-    road_class(args.road)  # InputError for anything but A..H
-    coherence = Coherence.parse(args.coherence or "independent")
-    speeds = parse_speeds(args.speed or "20")
-    if args.points is not None and args.points < 3:
-        raise InputError(f"--points: must be an integer >= 3, got {args.points}")
-    if car.geometry is None:
-        raise InputError(
-            f"{args.car}: geometry: missing table [geometry] with wheelbase_m and track_m "
-            "(metres), needed by `gqcar study --road`"
-        )
+    coherence, speeds = check_road(args.road, args.coherence or "independent", args.speed or "20")
+    check_points(args.points)
+    require_geometry(car, args.car, "gqcar study --road")
     return RoadSpec(str(args.road).strip().upper(), coherence), speeds
 
 

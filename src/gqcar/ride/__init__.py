@@ -12,7 +12,6 @@ from gqcar.ride.metrics import METRICS, RideResult, RoadSpec, ride, ride_batch
 from gqcar.ride.response import (
     CornerParameters,
     Outputs,
-    corner_parameters,
     outputs_from_receptance,
     quarter_car_outputs,
     vehicle_outputs,
@@ -44,7 +43,6 @@ __all__ = [
     "RoadProfile",
     "RoadSpec",
     "coherence",
-    "corner_parameters",
     "input_cross_spectrum",
     "iso8608_psd",
     "mass_properties",

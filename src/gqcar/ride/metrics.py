@@ -49,14 +49,9 @@ import numpy as np
 from expfit._numerics import numerics
 from gqcar.corners import CORNERS
 from gqcar.modal import ModalModel
-from gqcar.params import CarParameters, Geometry
+from gqcar.params import CarParameters, CornerParameters, Geometry
 from gqcar.receptance import receptance_frequency_response
-from gqcar.ride.response import (
-    CornerParameters,
-    corner_parameters,
-    outputs_from_receptance,
-    quarter_car_outputs,
-)
+from gqcar.ride.response import outputs_from_receptance, quarter_car_outputs
 from gqcar.ride.road import (
     ISO8608_BAND_CYCLES_PER_M,
     Coherence,
@@ -327,7 +322,7 @@ def ride_batch(
     cars = list(cars)
     geometry = geometry or cars[0].geometry
     v, n, f, args, mass = _prepare(model, geometry, speeds_mps, road, n_points)
-    per_car = [corner_parameters(c) for c in cars]
+    per_car = [c.corner_arrays() for c in cars]
     params = CornerParameters(*(np.stack(a) for a in zip(*per_car, strict=True)))
     with numerics():
         out, static, m_s = _batched(*args, params)

@@ -33,7 +33,7 @@ from expfit._numerics import numerics
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters, Geometry
 from gqcar.receptance import receptance_frequency_response
-from gqcar.ride.response import corner_parameters, outputs_from_receptance, quarter_car_outputs
+from gqcar.ride.response import outputs_from_receptance, quarter_car_outputs
 from gqcar.ride.road import RoadProfile, profile_inputs
 from gqcar.ride.statics import GRAVITY_MPS2, mass_properties, rigid_jacobian, static_sprung_loads
 from gqcar.ride.weighting import wk
@@ -104,7 +104,7 @@ def simulate(
     if not (speed_mps > 0 and dt_s > 0):
         raise ValueError(f"speed and time step must be positive, got {speed_mps}, {dt_s}")
     t, u = profile_inputs(profile, speed_mps, geometry.wheelbase_m, dt_s)
-    p = corner_parameters(car)
+    p = car.corner_arrays()
     mass = mass_properties(model, geometry)
     pad = max(PAD_MIN_S, PAD_DECAYS / float(np.min(model.sigma)))
     with numerics():

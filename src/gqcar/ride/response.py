@@ -1,7 +1,9 @@
 """Vehicle outputs from the four ground inputs, pointwise in frequency (eq. 12-25).
 
 From the receptance ``H(s)`` of the body on the *test* suspension (eq. 6-7) the
-paper's chain gives, at each complex ``s`` (``D(s) = K + C s`` per corner, eq. 14)::
+paper's chain (:func:`gqcar.chain.chain_from_receptance`, the one implementation
+of these formulas) gives, at each complex ``s`` (``D(s) = K + C s`` per corner,
+eq. 14)::
 
     Hf = (I + H (Dn - Do))^-1 H                                   (eq. 16)
     Hn = Hf Dn                                                    (eq. 18)
@@ -38,14 +40,14 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from gqcar.chain import chain_from_receptance
 from gqcar.modal import ModalModel
-from gqcar.params import CarParameters
+from gqcar.params import CornerParameters
 from gqcar.receptance import receptance_frequency_response
 
 __all__ = [
     "CornerParameters",
     "Outputs",
-    "corner_parameters",
     "outputs_from_receptance",
     "quarter_car_outputs",
     "vehicle_outputs",
@@ -59,22 +61,6 @@ OUTPUT_NAMES = (
     "tyre_load",
     "suspension_travel",
 )
-
-
-class CornerParameters(NamedTuple):
-    """Per-corner SI parameters, each (..., 4) in corner order FL, FR, RL, RR.
-
-    ``k_old, c_old``: test suspension (D_o, N/m, N s/m); ``k_new, c_new``: new
-    suspension (D_n); ``m_u`` (kg), ``k_t``, ``c_t``: unsprung mass and tyre.
-    """
-
-    k_old: jnp.ndarray
-    c_old: jnp.ndarray
-    k_new: jnp.ndarray
-    c_new: jnp.ndarray
-    m_u: jnp.ndarray
-    k_t: jnp.ndarray
-    c_t: jnp.ndarray
 
 
 class Outputs(NamedTuple):
@@ -93,45 +79,23 @@ class Outputs(NamedTuple):
     suspension_travel: jnp.ndarray
 
 
-def corner_parameters(car: CarParameters) -> CornerParameters:
-    """The (4,) SI arrays of a :class:`CarParameters` (numpy)."""
-    return CornerParameters(
-        car.test.stiffness_N_per_m.per_corner(),
-        car.test.damping_Ns_per_m.per_corner(),
-        car.suspension.stiffness_N_per_m.per_corner(),
-        car.suspension.damping_Ns_per_m.per_corner(),
-        car.unsprung.mass_kg.per_corner(),
-        car.unsprung.tyre_stiffness_N_per_m.per_corner(),
-        car.unsprung.tyre_damping_Ns_per_m.per_corner(),
-    )
-
-
 def outputs_from_receptance(H, p: CornerParameters, s) -> Outputs:
     """All outputs from ``H`` (..., F, 4, 4) at ``s`` (..., F) (eq. 16-25; module docstring).
 
-    Four-by-four complex solves per point, no inverses.  ``p`` fields broadcast
-    against ``(..., 4)`` (one car: shape (4,)).
+    The chain itself is :func:`gqcar.chain.chain_from_receptance` (four-by-four
+    complex solves per point, no inverses); ``p`` fields broadcast against
+    ``(..., 4)`` (one car: shape (4,), :meth:`gqcar.params.CarParameters.corner_arrays`).
     """
-    H = jnp.asarray(H)
-    s = jnp.asarray(s)[..., None]  # (..., F, 1) against the corner axis
-    do = p.k_old + p.c_old * s
-    dn = p.k_new + p.c_new * s
-    dt = p.k_t + p.c_t * s
-    eye = jnp.eye(4)
-    Hf = jnp.linalg.solve(eye + H * (dn - do)[..., None, :], H)  # eq. 16
-    Hn = Hf * dn[..., None, :]  # eq. 18
-    cw = p.m_u * s**2 + dn + dt  # eq. 21
-    a = dn / cw  # eq. 23
-    b = -dt / cw
-    G = Hn @ jnp.linalg.solve(a[..., :, None] * Hn - eye, eye * b[..., None, :])  # eq. 25
-    Tu = a[..., :, None] * G - eye * b[..., None, :]
-    defl = eye - Tu
+    s = jnp.asarray(s)
+    ch = chain_from_receptance(jnp.asarray(H), p, s)
+    G, Tu = ch.G, ch.unsprung
+    defl = jnp.eye(4) - Tu
     return Outputs(
         body_displacement=G,
-        body_acceleration=(s**2)[..., None] * G,
+        body_acceleration=(s**2)[..., None, None] * G,
         unsprung_displacement=Tu,
         tyre_deflection=defl,
-        tyre_load=dt[..., :, None] * defl,
+        tyre_load=ch.tyre[..., :, None] * defl,
         suspension_travel=G - Tu,
     )
 

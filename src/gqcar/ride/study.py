@@ -200,13 +200,12 @@ def ride_terms(model, car, speeds_mps, road=None, *, n_points: int = 801):
     ``O(h^2)``, :mod:`gqcar.ride.metrics`); report the tuned car with ``ride``.
     """
     from gqcar.ride.metrics import RoadSpec, ride_function
-    from gqcar.ride.response import CornerParameters, corner_parameters
 
     f = ride_function(model, car.geometry, speeds_mps, road or RoadSpec(), n_points)
-    p0 = corner_parameters(car)
+    p0 = car.corner_arrays()
 
     def evaluate(c_new):
-        rms, static = f(CornerParameters(*p0[:3], jnp.asarray(c_new), *p0[4:]))
+        rms, static = f(p0._replace(c_new=jnp.asarray(c_new)))
         return rms["generalized"], static
 
     def comfort(c_new):
@@ -243,11 +242,10 @@ def ride_objective(
     ``expfit.numerics()``.
     """
     from expfit._numerics import numerics
-    from gqcar.ride.response import corner_parameters
 
     comfort, road_holding = ride_terms(model, car, speeds_mps, road, n_points=n_points)
     with numerics():
-        a0 = float(jax.jit(comfort)(jnp.asarray(corner_parameters(car).c_new)))
+        a0 = float(jax.jit(comfort)(jnp.asarray(car.corner_arrays().c_new)))
 
     def J(c_new):
         excess = jnp.maximum(road_holding(c_new) - tyre_load_rel_max, 0.0)

@@ -1,0 +1,199 @@
+"""Modes of the reference vehicle: complex eigenpairs, their names, and the wheel hop.
+
+A :class:`Mode` is a complex-conjugate eigenvalue pair of the damped structure
+(``Im lambda > 0`` kept) with its shape at B1..B4 and over every DOF
+(:func:`classify_modes`, from :func:`gqcar.reference.secondorder.modal_realisation`).
+
+Names (:attr:`Mode.kind`):
+
+* a **body mode** has most (> 1/2) of its strain energy outside the frame, in
+  the suspension springs; it is named after the pattern of B1..B4
+  (:data:`PATTERNS`: heave, pitch, roll, warp) its shape projects onto most;
+* a **frame mode** is symmetric (``"frame bending"``) or antisymmetric
+  (``"frame torsion"``) about the centre line, by the norm of the vertical
+  motion plus / minus its mirror image;
+* in the full car, a **wheel hop** mode has more than half of its kinetic
+  energy in the unsprung masses (:func:`label_wheel_hop`); the wheel hop of one
+  corner is the mode with the largest share of its kinetic energy in that
+  corner's unsprung mass (:func:`wheel_hop_mode_of`).  In a laterally
+  symmetric car the left and right hop modes of an axle come in pairs (in phase
+  and in antiphase) of nearly equal frequency; the member with less body
+  participation wins.  The identified-model form of this definition is
+  :mod:`gqcar.hop`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from gqcar.reference.assembly import DOF_PER_NODE, mirror_index
+from gqcar.reference.secondorder import modal_realisation
+
+__all__ = [
+    "PATTERNS",
+    "Mode",
+    "classify_modes",
+    "format_modes",
+    "kinetic_energy_fractions",
+    "label_wheel_hop",
+    "wheel_hop_mode_of",
+]
+
+# Patterns of B1..B4 (FL, FR, RL, RR) used to name body modes.
+PATTERNS: dict[str, np.ndarray] = {
+    "heave": np.array([1.0, 1.0, 1.0, 1.0]) / 2.0,
+    "pitch": np.array([1.0, 1.0, -1.0, -1.0]) / 2.0,
+    "roll": np.array([1.0, -1.0, 1.0, -1.0]) / 2.0,
+    "warp": np.array([1.0, -1.0, -1.0, 1.0]) / 2.0,
+}
+"""Patterns of B1..B4 (FL, FR, RL, RR) that name the body modes."""
+
+
+@dataclass(frozen=True, eq=False)
+class Mode:
+    """One vibration mode (a complex-conjugate eigenvalue pair, Im > 0 kept).
+
+    Attributes:
+        frequency_hz: undamped natural frequency ``|lambda| / 2 pi``.
+        omega_rad_s: damped angular frequency ``Im lambda``.
+        sigma_per_s: decay rate ``-Re lambda`` (the paper's sigma).
+        damping_ratio: ``-Re lambda / |lambda|``.
+        shape: (4,) complex displacement at B1..B4; the largest entry is 1.
+        kind: ``"heave"``, ``"pitch"``, ``"roll"``, ``"warp"`` for body modes
+            (most of the strain energy in the suspension springs), ``"frame torsion"``
+            / ``"frame bending"`` for frame modes (antisymmetric / symmetric about
+            the centre line), ``"wheel hop"`` for modes dominated by an unsprung mass.
+        frame_energy_fraction: frame strain energy / total strain energy.
+        eigenvalue: ``lambda`` (rad/s).
+        dof_shape: the full complex mode shape over the model DOFs (same scaling).
+    """
+
+    frequency_hz: float
+    omega_rad_s: float
+    sigma_per_s: float
+    damping_ratio: float
+    shape: np.ndarray
+    kind: str
+    frame_energy_fraction: float
+    eigenvalue: complex
+    dof_shape: np.ndarray = field(repr=False)
+
+
+def format_modes(modes: Sequence[Mode], max_frequency_hz: float | None = None) -> str:
+    """A fixed-width table of modes (for reports and test output)."""
+    lines = [
+        f"{'kind':<14} {'f_n Hz':>8} {'zeta':>7} {'sigma 1/s':>10} {'omega rad/s':>12} "
+        f"{'frame E':>8}   shape |.|*sign(Re) at FL FR RL RR"
+    ]
+    for m in modes:
+        if max_frequency_hz is not None and m.frequency_hz > max_frequency_hz:
+            continue
+        sh = np.abs(m.shape) * np.sign(np.real(m.shape))
+        lines.append(
+            f"{m.kind:<14} {m.frequency_hz:8.3f} {m.damping_ratio:7.4f} {m.sigma_per_s:10.4f} "
+            f"{m.omega_rad_s:12.4f} {m.frame_energy_fraction:8.3f}   "
+            + " ".join(f"{v:+6.3f}" for v in sh)
+        )
+    return "\n".join(lines)
+
+
+def classify_modes(
+    M: np.ndarray,
+    C: np.ndarray,
+    K: np.ndarray,
+    K_frame: np.ndarray,
+    b_dofs: Sequence[int],
+    node_xy_m: np.ndarray,
+    max_frequency_hz: float | None = None,
+) -> list[Mode]:
+    """The oscillatory modes of ``M q'' + C q' + K q = 0``, named, sorted by frequency.
+
+    ``K_frame`` is the frame's share of ``K`` (its leading block; the rest, e.g. the
+    suspension and tyres, is not frame); ``b_dofs`` the DOFs of B1..B4 (list);
+    ``node_xy_m`` the frame nodes (the first ``3 * n_nodes`` DOFs).  Each shape is
+    scaled so that its largest entry at B1..B4 is 1 (its largest vertical frame
+    motion where the B points stand still).
+    """
+    b_dofs = list(b_dofs)
+    n = M.shape[0]
+    A, Phi, Om = modal_realisation(M, C, K)
+    lam, V = np.linalg.eig(A)
+    keep = lam.imag > 1e-9 * np.maximum(np.abs(lam), 1.0)
+    lam, V = lam[keep], Phi @ (V[:n, keep] / Om[:, None])
+    order = np.argsort(np.abs(lam))
+    Kfr = np.zeros((n, n))
+    Kfr[: K_frame.shape[0], : K_frame.shape[1]] = K_frame
+    xy = node_xy_m
+    n_frame = DOF_PER_NODE * xy.shape[0]
+    w_idx = np.arange(0, n_frame, DOF_PER_NODE)
+    mirror = mirror_index(xy)
+    modes: list[Mode] = []
+    for j in order:
+        lj = complex(lam[j])
+        f = abs(lj) / (2 * np.pi)
+        if max_frequency_hz is not None and f > max_frequency_hz:
+            continue
+        phi = V[:, j]
+        b = phi[b_dofs]
+        scale_src = b if np.max(np.abs(b)) > 1e-8 * np.max(np.abs(phi[w_idx])) else phi[w_idx]
+        pk = scale_src[np.argmax(np.abs(scale_src))]
+        phi = phi / pk
+        b = phi[b_dofs]
+        e_total = float(np.real(np.conj(phi) @ K @ phi))
+        e_frame = float(np.real(np.conj(phi) @ Kfr @ phi))
+        frac = e_frame / e_total if e_total > 0 else 0.0
+        if frac < 0.5:
+            proj = {name: abs(p @ b) for name, p in PATTERNS.items()}
+            kind = max(proj, key=proj.get)
+        else:
+            w = phi[w_idx]
+            sym = np.linalg.norm(w + w[mirror])
+            anti = np.linalg.norm(w - w[mirror])
+            kind = "frame bending" if sym >= anti else "frame torsion"
+        modes.append(
+            Mode(
+                frequency_hz=f,
+                omega_rad_s=lj.imag,
+                sigma_per_s=-lj.real,
+                damping_ratio=-lj.real / abs(lj),
+                shape=b.copy(),
+                kind=kind,
+                frame_energy_fraction=frac,
+                eigenvalue=lj,
+                dof_shape=phi,
+            )
+        )
+    return modes
+
+
+def kinetic_energy_fractions(mode: Mode, M: np.ndarray, masses: np.ndarray) -> np.ndarray:
+    """Share of the mode's kinetic energy in each of the last ``len(masses)`` DOFs.
+
+    Those DOFs are point masses ``masses`` (the full car's unsprung masses).
+    """
+    phi = mode.dof_shape
+    k = len(masses)
+    return masses * np.abs(phi[-k:]) ** 2 / float(np.real(np.conj(phi) @ M @ phi))
+
+
+def label_wheel_hop(modes: Sequence[Mode], M: np.ndarray, unsprung_mass_kg) -> list[Mode]:
+    """``kind = "wheel hop"`` where more than half the kinetic energy is in the unsprung masses.
+
+    ``M`` the full car's mass matrix with the four unsprung masses as its last DOFs.
+    """
+    mu = np.asarray(unsprung_mass_kg, dtype=float)
+    return [
+        replace(md, kind="wheel hop") if np.sum(kinetic_energy_fractions(md, M, mu)) > 0.5 else md
+        for md in modes
+    ]
+
+
+def wheel_hop_mode_of(
+    modes: Sequence[Mode], M: np.ndarray, unsprung_mass_kg, corner_index: int
+) -> Mode:
+    """The mode with the largest share of its kinetic energy in unsprung mass ``corner_index``."""
+    mu = np.asarray(unsprung_mass_kg, dtype=float)
+    return max(modes, key=lambda md: kinetic_energy_fractions(md, M, mu)[corner_index])
