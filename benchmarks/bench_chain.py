@@ -104,8 +104,8 @@ def route_gqcar_jit(model):
     """jax.jit of the chain assembly + singular perturbation only (no separate HSV pass)."""
     import jax
 
-    from expfit._numerics import numerics
-    from gqcar.chain import _susp, _unsp, body_state_space, chain_matrices
+    from expfit import numerics
+    from gqcar.chain import body_state_space, chain_matrices
     from gqcar.lti.reduction import singular_perturbation
     from gqcar.lti.statespace import StateSpace
 
@@ -114,12 +114,7 @@ def route_gqcar_jit(model):
 
     def run(car):
         with numerics():
-            A, B, C, D = (
-                np.asarray(x)
-                for x in jitted(
-                    body, *_susp(car.test), *_susp(car.suspension), *_unsp(car.unsprung)
-                )
-            )
+            A, B, C, D = (np.asarray(x) for x in jitted(body, *car.corner_arrays()))
         G11 = StateSpace(A, B[:, :1], C[:1], D[:1, :1])
         return singular_perturbation(G11, 6)
 
