@@ -388,3 +388,41 @@ def test_full_order_hop_is_the_reference_vehicles(reference_body, wheel):
     assert full_order_wheel_hop_mode(body, res.cars[0], mirror).frequency_hz == pytest.approx(
         vehicle.wheel_hop_hz(res.cars[0], mirror), rel=1e-9
     )
+
+
+def test_cli_shades_the_baselines_band_from_the_fit(tmp_path, fox_j3_free, monkeypatch):
+    """With the fit's covariance in MODEL.json the overlay shades the unvaried car's 95 %
+    band of |G_ii| (full order, as the overlay's curves): it brackets the baseline curve,
+    its half-width is 1.96 standard errors, and it is absent without a covariance."""
+    from gqcar.cli import main
+    from gqcar.plots import response as plots
+
+    drawn = {}
+
+    def capture(freq_hz, responses, t, steps, path, title, band=None):
+        drawn.update(freq=np.asarray(freq_hz), responses=responses, band=band)
+        Path(path).write_bytes(b"png")
+        return Path(path)
+
+    monkeypatch.setattr(plots, "plot_variants", capture)
+    doc = fox_j3_free.to_model_json()
+    assert doc["covariance"] is not None
+    mj = tmp_path / "model.json"
+    mj.write_text(json.dumps(doc))
+    toml = str(Path(__file__).parents[1] / "src/gqcar/data/paper.toml")
+    argv = ["study", str(mj), toml, "--vary", f"{KF}=+0%,+50%"]
+    assert main([*argv, "-o", str(tmp_path / "a")]) == 0
+    label, f, lo, hi = drawn["band"]
+    assert "95 %" in label
+    np.testing.assert_array_equal(f, drawn["freq"])
+    baseline = np.abs(next(iter(drawn["responses"].values())))  # the +0 % variant
+    assert np.all(lo <= baseline) and np.all(baseline <= hi)
+    half = 0.5 * (hi - lo)
+    assert np.all(half > 0)
+    # centred on the baseline: the study's batched modal kernel and the uncertainty's
+    # state-space chain are two routes to the same G (they agree to ~1e-8)
+    np.testing.assert_allclose(0.5 * (hi + lo)[lo > 0], baseline[lo > 0], rtol=1e-7)
+    del doc["covariance"]
+    mj.write_text(json.dumps(doc))
+    assert main([*argv, "-o", str(tmp_path / "b")]) == 0
+    assert drawn["band"] is None

@@ -125,15 +125,15 @@ def _ride_settings(args, car):
 def run(args) -> int:
     import numpy as np
 
-    from gqcar.commands.build import check_order, check_output_dir, read_model, settings
+    from gqcar.commands.build import check_order, check_output_dir, settings
     from gqcar.io.car_toml import read_car
-    from gqcar.io.model_json import check_static_compliance
+    from gqcar.io.model_json import check_static_compliance, read_model_with_covariance
 
     car = read_car(args.car)  # first: it never needs the numerical code
     road, speeds = _ride_settings(args, car)
     order, wheel, _ = settings(args, car)
     out = check_output_dir(args.output, "-o")
-    model = read_model(args.model)
+    model, covariance = read_model_with_covariance(args.model)
     from gqcar.study import parse_vary, run_study, variant_cars
 
     vary = [parse_vary(v) for v in args.vary]
@@ -173,13 +173,21 @@ def run(args) -> int:
     title = f"G_{i}{i} ({wheel}): {n} variants" + (
         f" ({len(pick)} drawn, all in study.csv)" if len(pick) < n else ""
     )
+    band = None
+    if covariance is not None:
+        # The data's own doubt, for scale: the 95 % band of the unvaried car's full-order
+        # G_ii from the fit's covariance (the variants move G by design, not by noise).
+        from gqcar.uncertainty import propagate
+
+        unc = propagate(model, covariance, car, wheel, result.freq_hz, order=None)
+        band = ("95 % band, baseline (fit)", unc.freq_hz, *unc.band())
     written = []
     try:
         atomic_write_text(out / "study.csv", result.to_csv())
         written.append(out / "study.csv")
         atomic_write_text(out / "study.json", json.dumps(result.to_dict(), indent=1) + "\n")
         written.append(out / "study.json")
-        plot_variants(result.freq_hz, responses, result.t_s, steps, out / "study.png", title)
+        plot_variants(result.freq_hz, responses, result.t_s, steps, out / "study.png", title, band)
         if result.ride is not None:
             from gqcar.ride.study import plot_comfort_vs_road_holding
 

@@ -74,6 +74,7 @@ def plot_variants(
     steps: dict[str, np.ndarray],
     path,
     title: str,
+    band=None,
 ) -> Path:
     """Overlay of variants: Bode (|G| absolute, phase) and step responses, one legend entry each.
 
@@ -84,9 +85,19 @@ def plot_variants(
         steps: label -> (n,) step responses (labels may differ from ``responses``).
         path: output file (format from the suffix: .png, .pdf, .svg).
         title: figure title.
+        band: optional ``(label, freq_hz, lower, upper)`` shaded on the magnitude plot
+            (e.g. the 95 % band of the baseline from the fit's covariance).
     """
     with style.rc_context():
-        return _save(_variants_figure(freq_hz, responses, t, steps, title), path)
+        fig = _variants_figure(freq_hz, responses, t, steps, title)
+        if band is not None:
+            _shade(fig.axes[0], *band)
+        return _save(fig, path)
+
+
+def _shade(ax_mag, label: str, freq_hz, lower, upper) -> None:
+    ax_mag.fill_between(np.asarray(freq_hz, float), lower, upper, alpha=0.25, lw=0, label=label)
+    ax_mag.legend(loc="lower left", fontsize="small")
 
 
 def _variants_figure(freq_hz, responses, t, steps, title):
@@ -128,12 +139,7 @@ def plot_reduction(result, path, f_hz=F_HZ, t_s=T_S) -> Path:
         )
         unc = getattr(result, "uncertainty", None)
         if unc is not None:
-            lo, hi = unc.band()
-            ax_mag = fig.axes[0]
-            ax_mag.fill_between(
-                np.asarray(unc.freq_hz, float), lo, hi, alpha=0.25, lw=0, label="95 % band (fit)"
-            )
-            ax_mag.legend(loc="lower left", fontsize="small")
+            _shade(fig.axes[0], "95 % band (fit)", unc.freq_hz, *unc.band())
         return _save(fig, path)
 
 
