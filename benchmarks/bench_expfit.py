@@ -30,8 +30,11 @@ random coefficient rows (seeded) scaled to ~1e-5 m/N, plus white noise of
    by the jit cache.  Records longer than 76 samples keep the modes inside the
    band and visible: both the record length and the sample rate grow as
    sqrt(n / 76) (n = 10000: 17.2 s at T = 1.7 ms).  Pairs beyond Table 1's
-   three are added at higher frequencies (25..88 rad/s).  ``--quick`` skips the
-   largest case.
+   three are added at higher frequencies (25..88 rad/s).  Every case runs
+   twice, by the default Kaufman route and by ``LevenbergMarquardt(jacobian=
+   "full")`` (forward-mode Jacobian of the projected residual, the route before
+   issue 14), each in its own process, and the table shows both times and their
+   ratio.  ``--skip-largest`` skips the largest case.
 
 3. **Batched refit throughput**: ``expfit.refit_batch(previous, t, Ys)`` with
    Ys (D, 16, 76), D = 10 and 100 (each dataset: poles moved by 1 % at random,
@@ -39,8 +42,8 @@ random coefficient rows (seeded) scaled to ~1e-5 m/N, plus white noise of
    first compiles).  Each D runs in a subprocess with a timeout, because D = 100
    has been seen to hang; on a timeout it is retried in chunks of 25.
 
-Usage: ``python benchmarks/bench_expfit.py [--quick]``.  Prints markdown tables
-and writes ``benchmarks/results_expfit.json``.
+Usage: ``python benchmarks/bench_expfit.py [--quick] [--skip-largest] [--skip-refit]``.
+Prints markdown tables and writes ``benchmarks/results_expfit.json``.
 """
 
 from __future__ import annotations
@@ -134,17 +137,27 @@ def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
         est_times.append(time.perf_counter() - t0)
         starts.append((np.asarray(est.sigma), np.asarray(est.omega)))
 
-    # LM: first call compiles.
+    # LM: first call compiles, for each route.  The reference route (forward-mode
+    # Jacobian of the projected residual, QR of the whole Jacobian) runs on the same
+    # draws from the same starts, alternating with the default route call by call so
+    # that a varying machine load affects both alike.
+    full_solver = expfit.LevenbergMarquardt(jacobian="full")
     t0 = time.perf_counter()
     first = expfit.fit(t, draws[0], 3, initial=starts[0])
     first_s = time.perf_counter() - t0
-    lm_times, lm = [], []
+    expfit.fit(t, draws[0], 3, initial=starts[0], solver=full_solver)  # compile
+    lm_times, lm, full_times, route_diff = [], [], [], []
     for Y, st in zip(draws[1:], starts[1:], strict=True):
         t0 = time.perf_counter()
         f = expfit.fit(t, Y, 3, initial=st)
         lm_times.append(time.perf_counter() - t0)
         lm.append(f)
+        t0 = time.perf_counter()
+        g = expfit.fit(t, Y, 3, initial=st, solver=full_solver)
+        full_times.append(time.perf_counter() - t0)
+        route_diff.append(rel_err(f.sigma, f.omega, g.sigma, g.omega))
     lm_med = float(np.median(lm_times))
+    full_med = float(np.median(full_times))
 
     nm_rows = {}
     with expfit.numerics():
@@ -234,6 +247,10 @@ def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
         lm_first_call_s=first_s,
         lm_median_s=lm_med,
         lm_min_s=float(np.min(lm_times)),
+        full_route_median_s=full_med,
+        full_route_min_s=float(np.min(full_times)),
+        full_over_kaufman_median=full_med / lm_med,
+        route_max_rel_diff_sigma_omega=float(np.max(route_diff)),
         lm_iterations_median=float(np.median(its)),
         lm_iterations_max=int(np.max(its)),
         lm_n_residual_median=float(np.median(nres)),
@@ -257,8 +274,10 @@ def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
 # 2. scaling (one case per subprocess)
 
 
-def scaling_case(m: int, n: int, j: int, repeats: int, seed: int = 1) -> dict:
+def scaling_case(m: int, n: int, j: int, repeats: int, jacobian: str, seed: int = 1) -> dict:
     import expfit
+
+    solver = expfit.LevenbergMarquardt(jacobian=jacobian)
 
     rng = np.random.default_rng(seed)
     t = grid(n)
@@ -279,12 +298,12 @@ def scaling_case(m: int, n: int, j: int, repeats: int, seed: int = 1) -> dict:
         *start, _ = complete_start(start[0], start[1], j, omega_max)
         start = tuple(start)
     t0 = time.perf_counter()
-    expfit.fit(t, draws[0], j, initial=start)
+    expfit.fit(t, draws[0], j, initial=start, solver=solver)
     first_s = time.perf_counter() - t0
     times, fits = [], []
     for Y in draws[1:]:
         t0 = time.perf_counter()
-        fits.append(expfit.fit(t, Y, j, initial=start))
+        fits.append(expfit.fit(t, Y, j, initial=start, solver=solver))
         times.append(time.perf_counter() - t0)
     med = float(np.median(times))
     f = fits[-1]
@@ -305,6 +324,12 @@ def scaling_case(m: int, n: int, j: int, repeats: int, seed: int = 1) -> dict:
         converged=bool(all(x.converged for x in fits)),
         max_rel_err_vs_truth=rel_err(f.sigma, f.omega, s_true, w_true),
         estimate_max_rel_err=rel_err(*start, s_true, w_true),
+        jacobian=jacobian,
+        sigma=f.sigma.tolist(),
+        omega=f.omega.tolist(),
+        # the first timed draw: the same data for both routes whatever the repeats
+        sigma_first=fits[0].sigma.tolist(),
+        omega_first=fits[0].omega.tolist(),
     )
 
 
@@ -384,8 +409,8 @@ def in_subprocess(args: list[str], timeout: float) -> dict:
 def worker(argv: list[str]) -> None:
     kind, *rest = argv
     if kind == "scaling":
-        m, n, j, rep = map(int, rest)
-        out = scaling_case(m, n, j, rep)
+        m, n, j, rep = map(int, rest[:4])
+        out = scaling_case(m, n, j, rep, rest[4])
     elif kind == "refit":
         D, chunk = map(int, rest)
         out = refit_case(D, chunk or None)
@@ -400,7 +425,14 @@ def ms(x: float) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="fewer repeats, skip the largest case")
+    ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--skip-largest", action="store_true", help="skip 256 x 10000 x 10")
+    ap.add_argument("--skip-refit", action="store_true", help="skip the batched refit part")
+    ap.add_argument(
+        "--only-paper",
+        action="store_true",
+        help="run part 1 only and update its entry in an existing results file",
+    )
     ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     ap.add_argument("--out", default=str(HERE / "results_expfit.json"))
     ap.add_argument("--refit-timeout", type=float, default=120.0)
@@ -459,6 +491,19 @@ def main() -> None:
             f"(max {r['cost_over_lm_max']:.6g}) | {r['max_rel_param_diff_vs_lm_median']:.2g} "
             f"| {r['speedup_lm']:.0f}x / {r['speedup_lm_solver_only']:.0f}x |"
         )
+    print(
+        f'| expfit.fit, full-Jacobian route (`jacobian="full"`) | '
+        f"{ms(p['full_route_median_s'])} (min {ms(p['full_route_min_s'])}) | | | | | "
+        f"{p['route_max_rel_diff_sigma_omega']:.2g} (vs the Kaufman route, default tolerances) "
+        f"| |"
+    )
+    print(
+        f"\nexpfit.fit per call after compilation: Kaufman route {ms(p['lm_median_s'])} ms "
+        f"median (min {ms(p['lm_min_s'])}), full-Jacobian route {ms(p['full_route_median_s'])} "
+        f"ms: full / Kaufman = {p['full_over_kaufman_median']:.2f}x. Target (issue 14): "
+        f"<= 2 ms -> {'met' if p['lm_median_s'] <= 2e-3 else 'NOT met'} (median), "
+        f"{'met' if p['lm_min_s'] <= 2e-3 else 'NOT met'} (min)."
+    )
     nm0 = p["nelder_mead"]["fminsearch defaults"]
     status = "; ".join(p["lm_status"])
     print(
@@ -482,39 +527,74 @@ def main() -> None:
         f"{p['nelder_mead']['tight']['not_converged']}/{p['nelder_mead']['tight']['repeats']}.\n"
     )
 
+    if args.only_paper:
+        out = Path(args.out)
+        merged = json.loads(out.read_text()) if out.exists() else {}
+        merged.update(results)
+        out.write_text(json.dumps(merged, indent=2) + "\n")
+        print(f"\nupdated paper_case in {args.out}")
+        return
+
     # 2 -------------------------------------------------------------------
     cases = [(16, 76, 3), (16, 1000, 3), (64, 1000, 5), (256, 2000, 10), (256, 10000, 10)]
     rows = []
-    print("## Scaling (each case in a fresh process)\n")
+    print("## Scaling (each case and route in a fresh process)\n")
     print(
-        "| channels | samples | pairs | T (ms) | compile (s) | time per fit (ms) | iterations "
-        "| residual / Jacobian evals | converged | max rel. err vs truth | Appendix B (s) |"
+        "Kaufman: the default route (`LevenbergMarquardt()`); full: "
+        '`LevenbergMarquardt(jacobian="full")`, the forward-mode Jacobian of the '
+        "projected residual (the route before issue 14). Same data, same start.\n"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print(
+        "| channels | samples | pairs | T (ms) | compile (s) | time per fit (ms), Kaufman "
+        "| full (ms) | full / Kaufman | iterations Kaufman / full | residual / Jacobian evals "
+        "| converged | max rel. diff sigma, omega between routes | max rel. err vs truth "
+        "| Appendix B (s) |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for m, n, j in cases:
-        if args.quick and (m, n, j) == cases[-1]:
-            rows.append(dict(channels=m, samples=n, pairs=j, skipped="--quick"))
-            print(f"| {m} | {n} | {j} | skipped in --quick | | | | | | | |")
+        if args.skip_largest and (m, n, j) == cases[-1]:
+            rows.append(dict(channels=m, samples=n, pairs=j, skipped="--skip-largest"))
+            print(f"| {m} | {n} | {j} | skipped (--skip-largest) | | | | | | | | | | |")
             continue
         size = m * n
         rep = 2 if size >= 2_000_000 else 3 if size >= 500_000 else 5 if args.quick else 20
-        r = in_subprocess(["scaling", str(m), str(n), str(j), str(rep)], timeout=600)
-        rows.append(r)
+        r = in_subprocess(["scaling", str(m), str(n), str(j), str(rep), "kaufman"], timeout=600)
+        # the reference route is slow on the large cases: one timed fit there
+        rep_full = 1 if size >= 500_000 else rep
+        rf = in_subprocess(["scaling", str(m), str(n), str(j), str(rep_full), "full"], timeout=900)
+        rows.append(dict(kaufman=r, full=rf))
         if "median_s" not in r:
-            print(f"| {m} | {n} | {j} | {r} | | | | | | | |")
+            print(f"| {m} | {n} | {j} | {r} | | | | | | | | | | |")
             continue
         found = r["estimate_pairs_found"]
         pad = "" if found == j else f" (found {found}/{j} pairs, rest padded as expfit.fit does)"
+        if "median_s" in rf:
+            full_ms = ms(rf["median_s"])
+            ratio = f"{rf['median_s'] / r['median_s']:.1f}x"
+            its = f"{r['iterations']} / {rf['iterations']}"
+            d = rel_err(
+                r["sigma_first"],
+                r["omega_first"],
+                np.array(rf["sigma_first"]),
+                np.array(rf["omega_first"]),
+            )
+            diff = f"{d:.2g}"
+        else:
+            full_ms, ratio, its, diff = str(rf), "", str(r["iterations"]), ""
         print(
             f"| {m} | {n} | {j} | {1e3 * r['step_s']:.3g} | {r['compile_s']:.2f} | "
-            f"{ms(r['median_s'])} | {r['iterations']} | {r['n_residual']} / {r['n_jacobian']} "
-            f"| {r['converged']} | {r['max_rel_err_vs_truth']:.2g} | "
-            f"{r['estimate_s']:.2f}{pad} |",
+            f"{ms(r['median_s'])} | {full_ms} | {ratio} | {its} "
+            f"| {r['n_residual']} / {r['n_jacobian']} | {r['converged']} | {diff} "
+            f"| {r['max_rel_err_vs_truth']:.2g} | {r['estimate_s']:.2f}{pad} |",
             flush=True,
         )
     results["scaling"] = rows
 
     # 3 -------------------------------------------------------------------
+    if args.skip_refit:
+        Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
+        print(f"\nwrote {args.out} (refit part skipped)")
+        return
     print("\n## Batched refit (expfit.refit_batch, 16 x 76, j = 3, optax L-BFGS)\n")
     print(
         "| datasets | chunk | compile (s) | call after compile (s) | datasets / s "

@@ -46,6 +46,8 @@ from jax import Array
 
 _SERIES_RADIUS = 0.5
 _SERIES_TERMS = 18  # remainder < 0.5^18 / 19! ~ 3e-23 relative to 1/2
+_STEP_RADIUS = 0.1  # step_columns: below, the closed form's derivative loses eps / |z|
+_STEP_TERMS = 11  # remainder < 0.1^11 / 12! ~ 2e-20
 
 
 def n_basis(n_pairs: int, static_term: bool = False) -> int:
@@ -85,6 +87,35 @@ def step_response(tau: Array, poles: Array) -> Array:
     return tau[:, None] * phi_functions(z)[0]
 
 
+def step_columns(tau: Array, sigma: Array, omega: Array) -> Array:
+    """``[Re g_1, Im g_1, ..., Re g_j, Im g_j]`` of :func:`step_response`, in real arithmetic.
+
+    Same function, fewer transcendental evaluations (which dominate the cost
+    of a small fit): with x = -sigma t, y = omega t, s = sin(y/2), c = cos(y/2),
+    ``e^z - 1 = (expm1(x) - 2 s^2 e^x) + i 2 s c e^x`` (no cancellation, as in
+    :func:`_expm1_complex`) and g = (e^z - 1) / p; for |z| < 0.1 the Taylor
+    series of t phi1, where the closed form's derivative would lose eps / |z|
+    to cancellation (accurate derivatives as p -> 0).  Four transcendentals
+    per element, shared with the forward-mode derivative.
+    """
+    t = tau[:, None]
+    x, y = -t * sigma, t * omega
+    em1x, ex = jnp.expm1(x), jnp.exp(x)
+    s, c = jnp.sin(0.5 * y), jnp.cos(0.5 * y)
+    er, ei = em1x - 2.0 * s * s * ex, 2.0 * s * c * ex
+    d = sigma * sigma + omega * omega
+    gr = (-er * sigma + ei * omega) / d
+    gi = (-ei * sigma - er * omega) / d
+    small = x * x + y * y < _STEP_RADIUS**2
+    xs, ys = jnp.where(small, x, 0.0), jnp.where(small, y, 0.0)
+    pr, pi = jnp.zeros_like(xs), jnp.zeros_like(xs)
+    for k in range(_STEP_TERMS - 1, -1, -1):  # phi1 = sum z^k / (k+1)!, complex Horner
+        pr, pi = pr * xs - pi * ys + 1.0 / math.factorial(k + 1), pr * ys + pi * xs
+    gr = jnp.where(small, t * pr, gr)
+    gi = jnp.where(small, t * pi, gi)
+    return jnp.stack([gr, gi], axis=-1).reshape(tau.shape[0], -1)
+
+
 def foh_response(tau: Array, u: Array, poles: Array) -> Array:
     """Exact response of 1/(s - p_k) to the first-order hold of ``u``, g(0) = 0: (n, j).
 
@@ -114,9 +145,11 @@ def design_matrix(
         tau: (n,) times; sigma, omega: (j,) in the same time unit.
         u: (n,) input (ignored, taken as 1, when ``ideal_step``).
     """
-    poles = -sigma + 1j * omega
-    g = step_response(tau, poles) if ideal_step else foh_response(tau, u, poles)
-    cols = jnp.stack([jnp.real(g), jnp.imag(g)], axis=-1).reshape(tau.shape[0], -1)
+    if ideal_step:
+        cols = step_columns(tau, sigma, omega)
+    else:
+        g = foh_response(tau, u, -sigma + 1j * omega)
+        cols = jnp.stack([jnp.real(g), jnp.imag(g)], axis=-1).reshape(tau.shape[0], -1)
     if static_term:
         uu = jnp.ones_like(tau) if ideal_step else u
         cols = jnp.concatenate([cols, uu[:, None]], axis=1)

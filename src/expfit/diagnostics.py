@@ -15,6 +15,10 @@ block elimination,
 ``A - B W`` is A projected off the span of the basis (Kaufman's Jacobian); S is
 formed from its SVD (column-scaled), ``K_u`` from the SVD of the stacked
 triangular factors of the group's blocks, so no normal equations are formed.
+In a fit (:func:`joint_covariance_factored_traced`) ``A`` is not formed
+either: ``A_c = V_b B(beta_c)`` with V_b the pole derivatives of block b's
+basis, so S comes from the SVD of the stacked small factors
+``R_b [-W_g; B(beta_c)]`` of ``[Phi_b, V_b] = Q_b R_b`` (same singular values).
 theta is mapped to the residues and static terms of every channel
 (``r = (a - i b)/2``, ``d``), which carries the ties and the constraint into the
 covariance (it is singular along a constraint, and tied channels are
@@ -285,7 +289,75 @@ def joint_covariance_traced(
     if not full:
         return cov_nn, None, deficient
 
-    U = n_groups
+    return cov_nn, _full_covariance_traced(cov_nn, W, Kinv, group, s2, linear_map), deficient
+
+
+def joint_covariance_factored_traced(
+    dbasis,
+    pair,
+    basis,
+    block_sizes: tuple[int, ...],
+    group,
+    slot,
+    n_groups: int,
+    group_size: int,
+    s2,
+    linear_map,
+    *,
+    full: bool,
+):
+    """:func:`joint_covariance_traced` from the per-block factors, without the (m, n, 2j) ``A``.
+
+    ``A_c = dbasis[b(c)] @ pair[g(c)]`` (``dbasis`` (B, n, 2j), ``pair`` (U, 2j,
+    2j), see :func:`expfit.projection.at_solution_factored`).  Same algebra:
+    ``B_c^T A_c = (Phi_b^T dbasis_b) pair_g``, and the projected Jacobian
+    ``E_c = A_c - Phi_b W_g = [Phi_b, dbasis_b] [-W_g; pair_g]``, so with the
+    thin QR ``[Phi_b, dbasis_b] = Q_b R_b`` (one per block) the SVD of the
+    stacked ``R_b [-W_g; pair_g]`` ((m (p' + 2j)) x 2j) has the singular values
+    and right vectors of E's: O(n (p' + 2j)^2) per block instead of O(m n 2j^2).
+    """
+    import jax.numpy as jnp
+
+    B, _, p = basis.shape
+    P = dbasis.shape[-1]
+    block = np.repeat(np.arange(B), block_sizes)  # static: block_sizes is structure
+    Rbs, Gs, RMs = [], [], []
+    for b in range(B):  # loop over blocks (few), not samples
+        Qb, Rb = jnp.linalg.qr(basis[b])
+        Rbs.append(Rb)
+        Gs.append(Rb.T @ (Qb.T @ dbasis[b]))  # Phi_b^T dbasis_b (p', 2j)
+        RMs.append(jnp.linalg.qr(jnp.concatenate([basis[b], dbasis[b]], axis=1))[1])
+    Rb = jnp.stack(Rbs)
+    BtA = jnp.stack(Gs)[block] @ pair[group]  # (m, p', 2j)
+    stacked = jnp.zeros((n_groups, group_size, p, p)).at[group, slot].set(Rb[block])
+    _, Su, Vut = jnp.linalg.svd(stacked.reshape(n_groups, group_size * p, p), full_matrices=False)
+    keep_u = Su > RANK_RTOL * Su[:, :1]
+    inv2_u = jnp.where(keep_u, 1.0 / jnp.where(keep_u, Su, 1.0) ** 2, 0.0)
+    Vu = jnp.swapaxes(Vut, -1, -2)
+    Kinv = (Vu * inv2_u[:, None, :]) @ Vut
+    rhs = jnp.zeros((n_groups, p, P)).at[group].add(BtA)
+    W = Kinv @ rhs  # (U, p', 2j)
+
+    C = jnp.concatenate([-W[group], pair[group]], axis=1)  # (m, p' + 2j, 2j)
+    J = (jnp.stack(RMs)[block] @ C).reshape(-1, P)  # R_b has min(n, p' + 2j) rows
+    colnorm = jnp.linalg.norm(J, axis=0)
+    colnorm = jnp.where(colnorm > 0, colnorm, 1.0)
+    _, S, Vt = jnp.linalg.svd(J / colnorm, full_matrices=False)
+    keep = S > RANK_RTOL * S[:1]
+    inv2 = jnp.where(keep, 1.0 / jnp.where(keep, S, 1.0) ** 2, 0.0)
+    cov_nn = s2 * ((Vt.T * inv2[None, :]) @ Vt) / jnp.outer(colnorm, colnorm)
+    deficient = jnp.any(~keep) | jnp.any(~keep_u)
+    if not full:
+        return cov_nn, None, deficient
+    return cov_nn, _full_covariance_traced(cov_nn, W, Kinv, group, s2, linear_map), deficient
+
+
+def _full_covariance_traced(cov_nn, W, Kinv, group, s2, linear_map):
+    """The (2j + m q)^2 joint covariance from the block elimination (module docstring)."""
+    import jax.numpy as jnp
+
+    U, p, P = W.shape
+    m = group.shape[0]
     L = jnp.asarray(linear_map)  # (q, p')
     q = L.shape[0]
     W2 = W.reshape(U * p, P)
@@ -299,4 +371,4 @@ def joint_covariance_traced(
     rows_tn = lin_tn[group].reshape(m * q, P)
     rows_tt = lin_tt[group][:, :, group].reshape(m * q, m * q)
     cov = jnp.block([[cov_nn, rows_tn.T], [rows_tn, rows_tt]])
-    return cov_nn, cov, deficient
+    return cov

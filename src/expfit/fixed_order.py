@@ -21,13 +21,14 @@ from expfit.diagnostics import (
     FULL_COVARIANCE_MAX,
     flags_and_warnings,
     joint_covariance,
+    joint_covariance_factored_traced,
     joint_covariance_traced,
 )
 from expfit.estimate import initial_estimate
 from expfit.problem import Problem, build_problem
-from expfit.projection import at_solution, residual
+from expfit.projection import at_solution, at_solution_factored, linearise, residual
 from expfit.result import FitResult
-from expfit.solver import LevenbergMarquardt, levenberg_marquardt
+from expfit.solver import LevenbergMarquardt, levenberg_marquardt, levenberg_marquardt_linearised
 from expfit.status import SolverStatus
 from expfit.stepbasis import step_coefficients
 from expfit.validate import check_order
@@ -36,22 +37,36 @@ START_SIGMA_FRACTION = 0.5
 """A start beyond the decay bound is moved to this fraction of it."""
 
 
+def run_solver(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
+    """Levenberg-Marquardt on the projected residual, by ``solver.jacobian`` (traced)."""
+    if solver.jacobian == "full":
+        return levenberg_marquardt(lambda x: residual(x, problem), x0, solver)
+    st = problem.structure
+    n_res = st.n_channels * int(problem.data["tau"].shape[1])
+    return levenberg_marquardt_linearised(lambda x: linearise(x, problem), x0, solver, n_res)
+
+
 @partial(jax.jit, static_argnames=("solver",))
 def solve(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
     """The jitted Levenberg-Marquardt run on the projected residual (a :class:`SolverReport`)."""
-    return levenberg_marquardt(lambda x: residual(x, problem), x0, solver)
+    return run_solver(x0, problem, solver)
 
 
 _at_solution = jax.jit(at_solution)
 
 
 def _solve_and_evaluate(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
-    report = levenberg_marquardt(lambda x: residual(x, problem), x0, solver)
-    return report, evaluate(report.x, problem)
+    report = run_solver(x0, problem, solver)
+    return report, evaluate(report.x, problem, factored=solver.jacobian != "full")
 
 
-def evaluate(x: jax.Array, problem: Problem) -> dict:
+def evaluate(x: jax.Array, problem: Problem, factored: bool = True) -> dict:
     """:func:`expfit.projection.at_solution` plus the joint covariance, traced.
+
+    ``factored``: from the per-block factors
+    (:func:`expfit.projection.at_solution_factored`,
+    :func:`expfit.diagnostics.joint_covariance_factored_traced`), without the
+    (m, n, 2j) Jacobian ``A``; otherwise from ``A`` (the reference route).
 
     Replaces ``A`` and ``basis`` by ``cov_nn``, ``cov_full`` (when formed, see
     :data:`FULL_COVARIANCE_MAX`) and ``rank_deficient``, computed by
@@ -60,7 +75,7 @@ def evaluate(x: jax.Array, problem: Problem) -> dict:
     """
     st = problem.structure
     d = problem.data
-    out = at_solution(x, problem)
+    out = (at_solution_factored if factored else at_solution)(x, problem)
     j = st.n_pairs
     mask_c = jnp.asarray(d["mask"])[jnp.asarray(d["block"])]
     E = (jnp.asarray(d["y"]) * problem.y_scale - out["fitted"]) * mask_c
@@ -71,20 +86,36 @@ def evaluate(x: jax.Array, problem: Problem) -> dict:
     half[0 : 2 * j : 2], half[1 : 2 * j : 2] = 0.5, -0.5
     L = (jnp.asarray(half) * problem.coefficient_scale)[:, None] * jnp.asarray(d["N"])
     m, q = st.n_channels, st.n_basis
-    cov_nn, cov_full, deficient = joint_covariance_traced(
-        out["A"],
-        out["basis"],
-        st.block_sizes,
-        jnp.asarray(d["group"]),
-        jnp.asarray(d["slot"]),
-        st.n_groups,
-        st.group_size,
-        s2,
-        L,
-        full=2 * j + m * q <= FULL_COVARIANCE_MAX,
-    )
-    # A and the basis (m n 2j and B n p' values) served the covariance only: not sent back.
-    out = {k: v for k, v in out.items() if k not in ("A", "basis")}
+    full = 2 * j + m * q <= FULL_COVARIANCE_MAX
+    if factored:
+        cov_nn, cov_full, deficient = joint_covariance_factored_traced(
+            out["dbasis"],
+            out["pair"],
+            out["basis"],
+            st.block_sizes,
+            jnp.asarray(d["group"]),
+            jnp.asarray(d["slot"]),
+            st.n_groups,
+            st.group_size,
+            s2,
+            L,
+            full=full,
+        )
+    else:
+        cov_nn, cov_full, deficient = joint_covariance_traced(
+            out["A"],
+            out["basis"],
+            st.block_sizes,
+            jnp.asarray(d["group"]),
+            jnp.asarray(d["slot"]),
+            st.n_groups,
+            st.group_size,
+            s2,
+            L,
+            full=full,
+        )
+    # A, the basis and its derivatives served the covariance only: not sent back.
+    out = {k: v for k, v in out.items() if k not in ("A", "basis", "dbasis", "pair")}
     out.update(cov_nn=cov_nn, rank_deficient=deficient)
     if cov_full is not None:
         out["cov_full"] = cov_full
@@ -112,14 +143,19 @@ def solve_and_evaluate(x0: jax.Array, problem: Problem, solver: LevenbergMarquar
     if layout is None:
         shapes = jax.eval_shape(partial(_solve_and_evaluate, solver=solver), x0, problem)
         leaves, treedef = jax.tree.flatten(shapes)
-        layout = _LAYOUTS[key] = (treedef, [(v.shape, v.dtype) for v in leaves])
+        specs, start = [], 0
+        for v in leaves:  # (slice, shape, dtype or None when already float64)
+            size = int(np.prod(v.shape, dtype=int))
+            cast = None if v.dtype == np.float64 else v.dtype
+            specs.append((slice(start, start + size), v.shape, cast))
+            start += size
+        layout = _LAYOUTS[key] = (treedef, specs)
     treedef, specs = layout
     flat = np.asarray(_solve_and_evaluate_packed(x0, problem, solver))
-    leaves, start = [], 0
-    for shape, dtype in specs:
-        size = int(np.prod(shape, dtype=int))
-        leaves.append(flat[start : start + size].reshape(shape).astype(dtype))
-        start += size
+    leaves = [
+        flat[sl].reshape(shape) if cast is None else flat[sl].reshape(shape).astype(cast)
+        for sl, shape, cast in specs
+    ]
     return jax.tree.unflatten(treedef, leaves)
 
 

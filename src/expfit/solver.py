@@ -9,8 +9,11 @@ Each iteration solves the damped least-squares step
 
 by a least-squares solve of the small augmented matrix ``[R; sqrt(lam) D]``,
 ``J = Q R`` factored once per accepted Jacobian (never the normal
-equations), with Marquardt's scaling D = running max of the column norms of
-J (More 1978), the gain-ratio test and Nielsen's (1999) update of lam.
+equations; only R and Q^T r are kept, so any factor pair with R^T R = J^T J
+and R^T Q^T r = J^T r serves, which is how the variable-projection route of
+:func:`expfit.projection.linearise` avoids forming J at all), with
+Marquardt's scaling D = running max of the column norms of J (More 1978),
+the gain-ratio test and Nielsen's (1999) update of lam.
 Tolerances are relative (the objective is built on scaled data, see
 :mod:`expfit.problem`), so they mean the same for every unit system.
 
@@ -35,6 +38,10 @@ _RUNNING, _FTOL, _XTOL, _GTOL = int(S.RUNNING), int(S.FTOL), int(S.XTOL), int(S.
 _EXACT, _CAP, _NONFINITE = int(S.EXACT_FIT), int(S.MAX_ITERATIONS), int(S.NONFINITE)
 
 
+JACOBIANS = ("kaufman", "full")
+"""Linearisations of :class:`LevenbergMarquardt` (see its ``jacobian``)."""
+
+
 @dataclass(frozen=True)
 class LevenbergMarquardt:
     """Levenberg-Marquardt with Marquardt scaling and Nielsen's damping update.
@@ -46,6 +53,12 @@ class LevenbergMarquardt:
         gtol: stop when ``max |J^T r| / (||J_i|| ||r||) < gtol``.
         max_iterations: iteration cap (each iteration evaluates the residual once).
         initial_damping: tau in lam_0 = tau * max(diag(J^T J)).
+        jacobian: ``"kaufman"`` (default) linearises the projected residual with
+            Kaufman's variable-projection Jacobian from the shared basis of each
+            block (:func:`expfit.projection.linearise`; never forms the m n x 2j
+            Jacobian); ``"full"`` differentiates the projected residual with
+            ``jax.jacfwd`` through the QR (the reference route).  Both have the
+            same gradient J^T r, hence the same stationary points.
     """
 
     ftol: float = 1e-10
@@ -53,6 +66,13 @@ class LevenbergMarquardt:
     gtol: float = 1e-10
     max_iterations: int = 100
     initial_damping: float = 1e-3
+    jacobian: str = "kaufman"
+
+    def __post_init__(self) -> None:
+        if self.jacobian not in JACOBIANS:
+            raise ValueError(
+                f"LevenbergMarquardt(jacobian={self.jacobian!r}): use one of {JACOBIANS}"
+            )
 
 
 class LMState(NamedTuple):
@@ -84,8 +104,17 @@ class SolverReport(NamedTuple):
 def levenberg_marquardt(
     fun: Callable[[Array], Array], x0: Array, solver: LevenbergMarquardt
 ) -> SolverReport:
-    """Minimise ``0.5 ||fun(x)||^2`` from ``x0``.  Pure; jit/vmap it from outside."""
+    """Minimise ``0.5 ||fun(x)||^2`` from ``x0`` with the forward-mode Jacobian of ``fun``.
+
+    The generic route (``jacobian="full"``): every accepted point costs a
+    ``jax.jacfwd`` of ``fun`` and a QR of the whole (residuals x parameters)
+    Jacobian.  Pure; jit/vmap it from outside.
+    """
     jac = jax.jacfwd(fun)
+
+    def trial(x: Array):
+        r = fun(x)
+        return 0.5 * jnp.dot(r, r), r
 
     def factor(x: Array, r: Array) -> tuple[Array, Array]:
         # Only R and Q^T r enter the step, the predicted reduction and the gradient
@@ -95,11 +124,45 @@ def levenberg_marquardt(
 
     r0 = fun(x0)
     R0, qtr0 = factor(x0, r0)
-    cost0 = 0.5 * jnp.dot(r0, r0)
+    return _iterate(trial, factor, True, x0, 0.5 * jnp.dot(r0, r0), R0, qtr0, r0.size, solver)
+
+
+def levenberg_marquardt_linearised(
+    linearise: Callable[[Array], tuple[Array, Array, Array]],
+    x0: Array,
+    solver: LevenbergMarquardt,
+    n_residuals: int,
+) -> SolverReport:
+    """Minimise ``0.5 ||r(x)||^2`` given ``linearise(x) = (cost, R, Q^T r)``.
+
+    ``R`` (P, P) and ``Q^T r`` (P,) are any pair with ``R^T R = J^T J`` and
+    ``R^T (Q^T r) = J^T r`` for the Jacobian J used at x (e.g. Kaufman's
+    variable-projection Jacobian, :func:`expfit.projection.linearise`): the
+    step, the predicted reduction, the scaling and the gradient test depend on
+    nothing else.  Every trial point is linearised (the factors are small), so
+    an accepted step needs no second evaluation.  ``n_residuals`` (static)
+    sets the exact-fit floor.
+    """
+
+    def trial(x: Array):
+        c, R, qtr = linearise(x)
+        return c, (R, qtr)
+
+    cost0, R0, qtr0 = linearise(x0)
+    return _iterate(trial, None, False, x0, cost0, R0, qtr0, n_residuals, solver)
+
+
+def _iterate(trial, factor, lazy: bool, x0, cost0, R0, qtr0, n_residuals, solver):
+    """The LM loop shared by both routes.
+
+    ``trial(x) -> (cost, aux)``; with ``lazy`` the factors of an accepted point
+    come from ``factor(x, aux)`` (evaluated only on acceptance), otherwise
+    ``aux`` is ``(R, Q^T r)`` itself.
+    """
     col = jnp.linalg.norm(R0, axis=0)  # column norms of J = those of R
     scale0 = jnp.where(col > 0, col, 1.0)
     lam0 = solver.initial_damping * jnp.max(scale0**2)
-    floor = 1e-30 * jnp.maximum(r0.size, 1.0)  # data are scaled to unit RMS
+    floor = 1e-30 * max(int(n_residuals), 1)  # data are scaled to unit RMS
 
     state = LMState(
         x=x0,
@@ -125,20 +188,28 @@ def levenberg_marquardt(
         # Damped step min ||[J; sqrt(lam) D] d + [r; 0]||.  With J = Q R this is
         # min ||[R; sqrt(lam) D] d + [Q^T r; 0]|| (the part of r off the range of J does
         # not depend on d): a (2P x P) problem per trial instead of one on all m n rows.
+        # The (2P x P) problem by one R-only QR of [A | b]: its last column holds the
+        # rotated right-hand side, and A has full rank (lam > 0, D > 0).
         A = jnp.concatenate([s.R, jnp.diag(jnp.sqrt(s.lam) * s.scale)], axis=0)
         b = -jnp.concatenate([s.qtr, jnp.zeros(n, s.qtr.dtype)])
-        step = jnp.linalg.lstsq(A, b)[0]
+        Ra = jnp.linalg.qr(jnp.concatenate([A, b[:, None]], axis=1), mode="r")
+        step = jax.scipy.linalg.solve_triangular(Ra[:n, :n], Ra[:n, n], lower=False)
         Rstep = s.R @ step
         predicted = -(jnp.dot(s.qtr, Rstep) + 0.5 * jnp.dot(Rstep, Rstep))
         x_new = s.x + step
-        r_new = fun(x_new)
-        cost_new = 0.5 * jnp.dot(r_new, r_new)
+        cost_new, aux = trial(x_new)
         finite = jnp.isfinite(cost_new) & jnp.all(jnp.isfinite(step))
         actual = s.cost - cost_new
         rho = jnp.where(predicted > 0, actual / predicted, -1.0)
         accept = finite & (rho > 1e-4)
 
-        R_new, qtr = jax.lax.cond(accept, lambda x: factor(x, r_new), lambda _: (s.R, s.qtr), x_new)
+        if lazy:
+            R_new, qtr = jax.lax.cond(
+                accept, lambda x: factor(x, aux), lambda _: (s.R, s.qtr), x_new
+            )
+        else:
+            R_new = jnp.where(accept, aux[0], s.R)
+            qtr = jnp.where(accept, aux[1], s.qtr)
         x = jnp.where(accept, x_new, s.x)
         cost = jnp.where(accept, cost_new, s.cost)
         lam = jnp.where(
