@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -257,3 +258,178 @@ def test_paper_unconstrained_j3_fit_builds():
     np.testing.assert_allclose(r.frequency_response(f)["full"], fd, rtol=1e-9, atol=0)
     assert r.dc_gain_reduced == pytest.approx(r.dc_gain, rel=1e-9)
     assert r.wheel_hop_hz == pytest.approx(r.wheel_hop_eq27_hz, rel=0.05)
+
+
+# ------------------------------------------------- warnings as data (BuildFlag)
+def test_warnings_are_made_from_flags_and_numbers():
+    """The flags decide; the texts are made from their templates and the numbers."""
+    import types
+
+    from gqcar.build import HSV_WARN_RATIO, BuildFlag, BuildResult
+    from gqcar.lti.reduction import balred
+    from gqcar.lti.statespace import StateSpace
+
+    A = np.diag([-1.0, -50.0])
+    sys = StateSpace(A, np.array([[1.0], [50.0]]), np.array([[1.0, 1.0]]), np.zeros((1, 1)))
+    red = balred(sys, 1)
+    fake = BuildResult.__new__(BuildResult)
+    object.__setattr__(fake, "reduction", red)
+    object.__setattr__(fake, "wheel_hop_mode", types.SimpleNamespace(frequency_hz=18.9))
+    object.__setattr__(fake, "wheel_hop_eq27_hz", 14.3)
+    assert fake.flags == {BuildFlag.HANKEL_VALUE_DISCARDED, BuildFlag.NO_HOP_PAIR}
+    hsv_w, hop_w = fake.diagnostics
+    # the numbers are the reduction's own: the discarded value, its share, the bound
+    assert hsv_w.values["hsv"] == red.hsv[1]
+    assert hsv_w.values["percent"] == pytest.approx(100 * red.hsv[1] / red.hsv[0])
+    assert hsv_w.values["error_bound"] == pytest.approx(2 * red.hsv[1], rel=1e-12)
+    assert hsv_w.values["better"] == 2 and hsv_w.values["limit_percent"] == 100 * HSV_WARN_RATIO
+    assert hop_w.values == {"eq27_hz": 14.3, "hop_hz": 18.9}
+    assert fake.warnings == (hsv_w.message, hop_w.message)
+    assert hop_w.message == BuildFlag.NO_HOP_PAIR.template.format(eq27_hz=14.3, hop_hz=18.9)
+    assert hop_w.to_dict()["flag"] == "NO_HOP_PAIR"
+
+
+def test_result_json_flags_beside_warnings(setup):
+    _, _, r = setup
+    doc = json.loads(json.dumps(r.to_result_json()))
+    assert doc["flags"] == [w.flag.name for w in r.diagnostics]
+    assert doc["warnings"] == list(r.warnings)
+    assert [d["message"] for d in doc["diagnostics"]] == doc["warnings"]
+    assert doc["supported_range"] is None  # no covariance, no sampling: nothing to support
+
+
+def test_wheel_hop_table_marks_by_flag_not_by_text():
+    """format_wheel_hop_table reads the flag: a note that merely mentions the hop is no mark."""
+    from gqcar.build import BuildFlag
+    from gqcar.wheelhop import WheelHopRow, format_wheel_hop_table
+
+    def row(notes, flags):
+        nan = float("nan")
+        return WheelHopRow(
+            1.0, 45.0, 12.4, 12.2, 12.3, 12.36, nan, nan, paper_baseline(), notes, flags
+        )
+
+    marked = format_wheel_hop_table([row(("reworded",), frozenset({BuildFlag.NO_HOP_PAIR}))])
+    plain = format_wheel_hop_table([row(("no wheel-hop pair (a text only)",), frozenset())])
+    assert marked.splitlines()[2].endswith("*") and len(marked.splitlines()) == 4
+    assert not plain.splitlines()[2].endswith("*") and len(plain.splitlines()) == 3
+
+
+# ------------------------------------- where the data say nothing; model form
+def _small_covariance(model, scale=1e-3, seed=5):
+    """A rank-3 covariance of the fitted class (x'(0) = 0, reciprocity): fast to propagate."""
+    from gqcar import uncertainty as U
+
+    sig, om, r, D = U.modal_arrays(model)
+    theta = U.pack(sig, om, r, D)
+    T = U.fit_structure(model.n_pairs, ("FL", "FR", "RL", "RR")).expansion()
+    L = np.random.default_rng(seed).normal(size=(theta.size, 3)) * np.abs(theta)[:, None] * scale
+    L = T @ np.linalg.lstsq(T, L, rcond=None)[0]
+    return U.ModelCovariance(theta, L @ L.T, L, model.n_pairs, float("nan"), 0, 0)
+
+
+@pytest.fixture(scope="module")
+def supported(setup):
+    from gqcar.build import Sampling
+
+    model, car, _ = setup
+    cov = _small_covariance(model)
+    grid = np.geomspace(0.2, 60.0, 120)
+    r = build(model, car, covariance=cov, sampling=Sampling(0.02, 1.5), uncertainty_grid_hz=grid)
+    return model, car, cov, grid, r
+
+
+def test_supported_range_flags_the_hop_above_the_highest_mode(supported):
+    """The synthetic body's modes end at 7.5 Hz: the hop of G_red (~12 Hz) is unsupported."""
+    from gqcar.build import BuildFlag
+    from gqcar.uncertainty import SupportLimit
+
+    model, _, _, _, r = supported
+    highest = float(np.max(np.hypot(model.sigma, model.omega))) / (2 * np.pi)
+    rng = r.supported
+    assert rng.nyquist_hz == pytest.approx(25.0, rel=1e-12)  # 1 / (2 * 0.02 s)
+    assert rng.low_hz == pytest.approx(1 / 1.5, rel=1e-12)
+    assert rng.high_hz == pytest.approx(highest, rel=1e-12)
+    assert rng.high_limit is SupportLimit.HIGHEST_MODE
+    assert BuildFlag.HOP_ABOVE_SUPPORTED_RANGE in r.flags
+    (hop,) = [w for w in r.diagnostics if w.flag is BuildFlag.HOP_ABOVE_SUPPORTED_RANGE]
+    assert hop.values["frequency_hz"] == r.wheel_hop_hz
+    assert hop.values["high_hz"] == pytest.approx(highest, rel=1e-12)
+    above = sorted(
+        m.frequency_hz for m in r.modes if m.frequency_hz > highest and m is not r.wheel_hop_mode
+    )
+    flagged = sorted(
+        w.values["frequency_hz"]
+        for w in r.diagnostics
+        if w.flag is BuildFlag.POLE_ABOVE_SUPPORTED_RANGE
+    )
+    assert flagged == pytest.approx(above)
+    text = r.summary()
+    assert "supported range: the recording supports 0.667-" in text
+    assert "WARNING: the wheel hop of G_red" in text
+    doc = json.loads(json.dumps(r.to_result_json()))
+    assert doc["supported_range"]["high_limit"] == "HIGHEST_MODE"
+    assert "HOP_ABOVE_SUPPORTED_RANGE" in doc["flags"]
+    assert doc["model_form"]["status"] == "NOT_AVAILABLE"
+    assert "--compare" in doc["model_form"]["message"]
+    # the report's standard-error lines (issue 13 item 2)
+    assert re.search(r"wheel hop \(G_red\) \d+\.\d+ \+/- \S+ Hz", text)
+
+
+def test_model_form_comparison_against_the_chain(supported):
+    """Order j against a second model: the largest |G_ii| difference recomputed with the
+    pointwise chain of gqcar.chain (an independent implementation of eq. 16-25)."""
+    from gqcar import uncertainty as U
+    from gqcar.build import BuildFlag, ModelFormStatus
+
+    model, car, cov, grid, _ = supported
+    sig, om, r, D = U.modal_arrays(model)
+    # an extra, well-damped pair at 40 Hz, residues 5 % of the largest, purely imaginary
+    # (so sum_k Re r_k = 0 stays: x'(0) = 0) and symmetric (reciprocity): order j + 1
+    from gqcar.modal import ModalModel
+
+    extra = 1j * 0.05 * np.abs(r).max() * (np.eye(4) + 0.2)
+    w40 = 2 * np.pi * 40.0
+    other = ModalModel(
+        sigma=np.append(sig, 0.2 * w40),
+        omega=np.append(om, w40 * np.sqrt(1 - 0.04)),
+        residues_m_per_N=np.concatenate([r, extra[:, :, None]], axis=2),
+        static_compliance_m_per_N=D,
+    )
+    res = build(
+        model, car, covariance=cov, sampling=None, compare_with=other, uncertainty_grid_hz=grid
+    )
+    assert res.model_form_status is ModelFormStatus.COMPARED
+    cmp = res.model_form
+    assert cmp.n_pairs == (model.n_pairs, model.n_pairs + 1)
+    s = 2j * np.pi * grid
+    g0 = np.abs(chain_frequency_response(model, car, s)[:, 0, 0])
+    g1 = np.abs(chain_frequency_response(other, car, s)[:, 0, 0])
+    rel = np.abs(g0 - g1) / g1
+    assert cmp.max_relative_difference == pytest.approx(rel.max(), rel=1e-8)
+    assert cmp.at_hz == grid[np.argmax(rel)]
+    z = np.abs(g0 - g1) / res.uncertainty.G_abs_std
+    assert cmp.max_z == pytest.approx(z.max(), rel=1e-8)
+    assert (BuildFlag.MODEL_FORM in res.flags) == (z.max() > U.MODEL_FORM_Z)
+    assert z.max() > U.MODEL_FORM_Z  # 5 % of a residue is many 1e-3 standard errors
+    assert "model form: order" in res.summary()
+    doc = json.loads(json.dumps(res.to_result_json()))
+    assert doc["model_form"]["comparison"]["n_pairs"] == [model.n_pairs, model.n_pairs + 1]
+    assert "MODEL_FORM" in doc["flags"]
+
+
+def test_model_form_status_without_a_comparison(setup):
+    from gqcar.build import ModelFormStatus
+
+    model, car, _ = setup
+    j = model.n_pairs
+    rows = [{"n_pairs": j + 1, "admissible": False, "verdict": "rejected: rank-deficient"}]
+    r = build(model, car, order_selection=rows)
+    assert r.model_form_status is ModelFormStatus.NO_UNCERTAINTY  # no covariance
+    cov = _small_covariance(model)
+    grid = np.geomspace(0.5, 30.0, 20)
+    r = build(model, car, covariance=cov, order_selection=rows, uncertainty_grid_hz=grid)
+    assert r.model_form_status is ModelFormStatus.NOT_ADMISSIBLE
+    assert r.model_form_values["verdict"] == "rejected: rank-deficient"
+    assert f"rejected order {j + 1} (rejected: rank-deficient)" in r.summary()
+    assert r.supported is None and "supported range: not determined" in r.summary()

@@ -354,3 +354,69 @@ def test_displacements_in_metres_under_mm_headers(model, tmp_path, capsys):
     bad = _scaled_model_json(model, -1.0, tmp_path / "MODEL.json")
     assert _build(bad, "-o", out) == 2
     assert "the body moves against the force" in _one_line_error(capsys, str(bad))
+
+
+# ------------------------------------------ supported range, model form, flags in JSON
+def _with_fit_context(model, path, dt_s=0.02, duration_s=1.5, seed=5):
+    """MODEL.json as ``gqcar fit`` writes it: a covariance (rank 3, small) and the tests."""
+    from gqcar import uncertainty as U
+
+    sig, om, r, D = U.modal_arrays(model)
+    theta = U.pack(sig, om, r, D)
+    T = U.fit_structure(model.n_pairs, ("FL", "FR", "RL", "RR")).expansion()
+    L = np.random.default_rng(seed).normal(size=(theta.size, 3)) * np.abs(theta)[:, None] * 1e-3
+    L = T @ np.linalg.lstsq(T, L, rcond=None)[0]
+    cov = U.ModelCovariance(theta, L @ L.T, L, model.n_pairs, 1e-5, 300, 60)
+    doc = model.to_dict()
+    doc["covariance"] = cov.to_dict()
+    doc["tests"] = {c: {"dt_s": dt_s, "duration_s": duration_s} for c in ("FL", "RL")}
+    doc["tests"]["RL"]["dt_s"] = dt_s / 2  # the coarsest sampling sets the Nyquist frequency
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_build_reports_supported_range_and_flags(model, tmp_path, capsys):
+    mj = _with_fit_context(model, tmp_path / "MODEL.json")
+    out = tmp_path / "RESULT.json"
+    assert main(["build", str(mj), str(default_car_path()), "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    highest = float(np.max(np.hypot(model.sigma, model.omega))) / (2 * np.pi)
+    rng = doc["supported_range"]
+    assert rng["nyquist_hz"] == pytest.approx(25.0, rel=1e-12)  # 1 / (2 * 0.02 s)
+    assert rng["high_hz"] == pytest.approx(highest, rel=1e-12)  # the body's modes end there
+    assert "HOP_ABOVE_SUPPORTED_RANGE" in doc["flags"]
+    assert len(doc["flags"]) == len(doc["warnings"]) == len(doc["diagnostics"])
+    assert doc["model_form"]["status"] == "NOT_AVAILABLE"
+    assert "supported range: the recording supports" in text
+    assert "model form: order 6 not compared with order 7" in text
+    assert re.search(r"wheel hop \(G_red\) \d+\.\d+ \+/- \S+ Hz", text)
+    import jsonschema
+
+    schema = json.loads((Path(__file__).parents[1] / "docs/schemas/result.schema.json").read_text())
+    jsonschema.validate(doc, schema)
+    bad = dict(doc, flags=["WHEEL_HOP_WORDING"])  # a flag name that is no BuildFlag
+    with pytest.raises(jsonschema.ValidationError, match="WHEEL_HOP_WORDING"):
+        jsonschema.validate(bad, schema)
+
+
+def test_build_compare_needs_another_order(model, tmp_path, capsys):
+    mj = _with_fit_context(model, tmp_path / "MODEL.json")
+    out = tmp_path / "RESULT.json"
+    args = ["build", str(mj), str(default_car_path()), "--compare", str(mj), "-o", str(out)]
+    assert main(args) == 2
+    err = _one_line_error(capsys, str(mj))
+    assert "has 6 pairs like" in err and "order 7" in err
+    assert not out.exists()
+
+
+def test_build_bad_tests_entry_names_the_key(model, tmp_path, capsys):
+    mj = _with_fit_context(model, tmp_path / "MODEL.json")
+    doc = json.loads(mj.read_text())
+    doc["tests"]["RL"]["duration_s"] = "long"
+    mj.write_text(json.dumps(doc))
+    out = tmp_path / "RESULT.json"
+    assert main(["build", str(mj), str(default_car_path()), "-o", str(out)]) == 2
+    err = _one_line_error(capsys, str(mj))
+    assert "tests.RL.duration_s: must be a positive number" in err
+    assert not out.exists()

@@ -297,3 +297,74 @@ def test_model_form_indicator(truth, car):
     other = U.compare_orders(model, unc, modal_model(shifted, j, None), car)
     assert other.flag is U.SupportFlag.MODEL_FORM and other.max_z > U.MODEL_FORM_Z
     assert other.max_relative_difference > 0.05
+
+
+# ------------------------------------------- REDUCED_HOP_NONLINEAR: when it must fire
+def test_reduced_hop_nonlinear_fires_where_the_reduction_switches(truth, car):
+    """Scaling the residues of the 18.5 Hz frame torsion by 1 + c makes order 6 trade the
+    wheel hop for the torsion: between c = 0.25 and 0.4 the G_red "hop" slides from 11.9
+    to 18 Hz.  At the bottom of that slide (its minimum in c, found here by golden
+    section) the tangent is zero, so the delta method gives a standard error of about
+    zero while one standard deviation of c (0.04) moves the hop by tenths of a Hz: the
+    flag must fire.  At c = 0 with a small standard deviation (0.002) the hop is linear
+    and it must not."""
+    theta, j, _ = truth
+    lay = U.ModelLayout(j)
+    k = int(np.argmax(theta[j : 2 * j]))  # the torsion: the fastest body mode
+    d = np.zeros_like(theta)
+    for e in range(4):
+        for p in range(4):
+            for idx in (lay.re(e, p, k), lay.im(e, p, k)):
+                d[idx] = theta[idx]
+
+    def hop(c):
+        return build(modal_model(theta + c * d, j, None), car).wheel_hop_hz
+
+    assert hop(0.0) < 13.0 < 17.0 < hop(0.5)  # hop kept at c = 0, torsion kept at 0.5
+    a, b = 0.15, 0.32
+    g = (np.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(25):
+        x1, x2 = b - g * (b - a), a + g * (b - a)
+        a, b = (a, x2) if hop(x1) < hop(x2) else (x1, b)
+    c0 = 0.5 * (a + b)
+    sd = 0.04
+    assert hop(c0 + sd) - hop(c0) > 0.1 and hop(c0 - sd) - hop(c0) > 0.05  # Hz: not flat
+    model = modal_model(theta + c0 * d, j, None)
+    unc = U.propagate(model, np.outer(sd * d, sd * d), car, "FL", np.array([12.0]), order=6)
+    assert U.UncertaintyFlag.REDUCED_HOP_NONLINEAR in unc.flags
+    assert U.UncertaintyFlag.REDUCED_HOP_UNMATCHED not in unc.flags  # smooth at 0.05 sd
+    assert unc.wheel_hop.frequency_hz_std < 0.05  # what the delta method claims
+    sd = 0.002
+    linear = U.propagate(
+        modal_model(theta, j, None), np.outer(sd * d, sd * d), car, "FL", np.array([12.0])
+    )
+    assert U.UncertaintyFlag.REDUCED_HOP_NONLINEAR not in linear.flags
+    # and its standard error is the central difference of build() itself (c = +-sd)
+    fd = abs(hop(sd) - hop(-sd)) / 2
+    assert linear.wheel_hop.frequency_hz_std == pytest.approx(fd, rel=0.02)
+
+
+@pytest.mark.timeout(1200)
+def test_reduced_hop_nonlinear_silent_on_a_noise_free_fit(car):
+    """The bundled reference-vehicle tests (noise-free) fitted at j = 5: one standard
+    deviation moves the G_red hop by a few round-offs of the balanced reduction, which the
+    old per-axis criterion took for non-linearity.  The hop is linear here (its secants over
+    +/- 1 sd agree with the tangents to the round-off): no REDUCED_HOP_NONLINEAR; the
+    standard error is flagged as being at the reduction's resolution instead."""
+    from pathlib import Path
+
+    from gqcar.identify import fit_step_tests
+    from gqcar.io.steptest_csv import read_step_tests
+
+    data = Path(__file__).parents[1] / "data" / "fox"
+    idf = fit_step_tests(read_step_tests(data), 5, constraints=True)
+    cov = U.model_covariance(idf)
+    unc = U.propagate(idf.model, cov, car, "FL", np.geomspace(0.5, 40.0, 30), order=6)
+    assert U.UncertaintyFlag.REDUCED_HOP_NONLINEAR not in unc.flags
+    assert U.UncertaintyFlag.REDUCED_HOP_AT_RESOLUTION in unc.flags
+    # the round-off it is measured against is real and far above machine precision
+    sig, om, r, D = U.modal_arrays(idf.model)
+    theta0 = U.pack(sig, om, r, D)
+    p = 2 * np.pi * unc.wheel_hop.frequency_hz
+    delta = U.reduction_resolution(theta0, cov.axes, 5, car, 0, 6, "matchdc", "keep", 1j * p)
+    assert 1e-12 * p < delta < 1e-4 * p

@@ -43,7 +43,9 @@ frequency-domain chain, :func:`frequency_domain_g_ii`, still works).
 
 from __future__ import annotations
 
+import enum
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,14 +59,28 @@ from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar
-from gqcar.uncertainty import ModelCovariance, Uncertainty, propagate
+from gqcar.uncertainty import (
+    ModelCovariance,
+    ModelFormComparison,
+    SupportedRange,
+    SupportFlag,
+    Uncertainty,
+    compare_orders,
+    propagate,
+    support_warnings,
+    supported_range,
+)
 
 FORMAT = "gqcar.Result/1"
 
 __all__ = [
     "HOP_BAND_HZ",
     "HOP_MAX_DAMPING",
+    "BuildFlag",
     "BuildResult",
+    "BuildWarning",
+    "ModelFormStatus",
+    "Sampling",
     "UnstableChainError",
     "build",
     "frequency_domain_g_ii",
@@ -114,6 +130,118 @@ HOP_WARN_RATIO = 1.2
 """A reduced-model hop pair further than this factor from eq. (27) is reported as not the hop."""
 
 
+class BuildFlag(enum.Enum):
+    """A doubt about a build; each member carries the template of its message.
+
+    Code decides by member (``flag in result.flags``), never by text: the
+    human-readable :attr:`BuildResult.warnings` are made from the members and
+    the numbers of their :class:`BuildWarning`; RESULT.json keeps the texts
+    (``warnings``) and the member names (``flags``).
+    """
+
+    HANKEL_VALUE_DISCARDED = (
+        "order {order} discards a Hankel singular value of {hsv:.3g} "
+        "({percent:.1f}% of the largest; error bound {error_bound:.3g}): G_red misses a mode "
+        "of G_ii; order {better} keeps every value above {limit_percent:g}%"
+    )
+    NO_HOP_PAIR = (
+        "G_red has no pole pair near the wheel-hop estimate of eq. (27) ({eq27_hz:.2f} Hz): "
+        "the nearest, {hop_hz:.2f} Hz, is another mode; the reduction kept that mode instead "
+        "of the hop: raise the order"
+    )
+    HOP_ABOVE_SUPPORTED_RANGE = (
+        "the wheel hop of G_red, {frequency_hz:.3g} Hz, lies above the range the recording "
+        "supports ({low_hz:.3g}-{high_hz:.3g} Hz, ended by {limit}): the step tests hardly "
+        "inform G there"
+    )
+    HOP_BELOW_SUPPORTED_RANGE = (
+        "the wheel hop of G_red, {frequency_hz:.3g} Hz, lies below the range the recording "
+        "supports ({low_hz:.3g}-{high_hz:.3g} Hz): less than one period in the record"
+    )
+    POLE_ABOVE_SUPPORTED_RANGE = (
+        "a pole of G_red at {frequency_hz:.3g} Hz lies above the range the recording supports "
+        "({low_hz:.3g}-{high_hz:.3g} Hz, ended by {limit}): the step tests hardly inform it"
+    )
+    POLE_BELOW_SUPPORTED_RANGE = (
+        "a pole of G_red at {frequency_hz:.3g} Hz lies below the range the recording supports "
+        "({low_hz:.3g}-{high_hz:.3g} Hz): less than one period in the record"
+    )
+    MODEL_FORM = (
+        "the fits of order {j} and {j1} differ by {max_z:.1f} standard errors of |G_ii| "
+        "(up to {percent:.1f}% at {at_hz:.3g} Hz) and their wheel hops by {hop_z:.1f}: the "
+        "model form, not the noise, limits the accuracy; the error bars understate the error"
+    )
+
+    @property
+    def template(self) -> str:
+        return self.value
+
+
+_SUPPORT_FLAGS = {
+    SupportFlag.HOP_ABOVE: BuildFlag.HOP_ABOVE_SUPPORTED_RANGE,
+    SupportFlag.HOP_BELOW: BuildFlag.HOP_BELOW_SUPPORTED_RANGE,
+    SupportFlag.POLE_ABOVE: BuildFlag.POLE_ABOVE_SUPPORTED_RANGE,
+    SupportFlag.POLE_BELOW: BuildFlag.POLE_BELOW_SUPPORTED_RANGE,
+}
+
+
+@dataclass(frozen=True)
+class BuildWarning:
+    """One :class:`BuildFlag` with the numbers its message is made from (SI, Hz)."""
+
+    flag: BuildFlag
+    values: Mapping[str, float | int | str] = field(default_factory=dict)
+
+    @property
+    def message(self) -> str:
+        return self.flag.template.format(**self.values)
+
+    def to_dict(self) -> dict:
+        return {"flag": self.flag.name, **dict(self.values), "message": self.message}
+
+
+class ModelFormStatus(enum.Enum):
+    """Whether the build compared the fitted order j with order j+1 (issue: model form)."""
+
+    COMPARED = "order {j} compared with the fit of order {j1}"
+    NOT_AVAILABLE = (
+        "order {j} not compared with order {j1}: MODEL.json holds the order-{j} fit only "
+        "(fit the same tests with --pairs {j1} and pass that MODEL.json with --compare)"
+    )
+    NOT_ADMISSIBLE = (
+        "order {j} not compared with order {j1}: the fit's order selection rejected "
+        "order {j1} ({verdict})"
+    )
+    NO_UNCERTAINTY = (
+        "order {j} not compared with order {j1}: MODEL.json carries no covariance, so "
+        "there is no standard error to measure the difference in"
+    )
+
+    def message(self, **values) -> str:
+        return self.value.format(**values)
+
+
+@dataclass(frozen=True)
+class Sampling:
+    """The recording's time grid, for the supported frequency range.
+
+    Attributes:
+        dt_s: the coarsest sampling interval of the tests (s): Nyquist ``1 / (2 dt)``.
+        duration_s: the shortest record (s): one period per record length.
+    """
+
+    dt_s: float
+    duration_s: float
+
+    def __post_init__(self):
+        if not (math.isfinite(self.dt_s) and self.dt_s > 0):
+            raise ValueError(f"dt_s must be a positive number, got {self.dt_s!r}")
+        if not (math.isfinite(self.duration_s) and self.duration_s > self.dt_s):
+            raise ValueError(
+                f"duration_s must be a number above dt_s = {self.dt_s}, got {self.duration_s!r}"
+            )
+
+
 @dataclass(frozen=True, eq=False)
 class BuildResult:
     """Everything :func:`build` computed (SI units; transfer functions in m/m, s in rad/s).
@@ -133,6 +261,10 @@ class BuildResult:
         wheel_hop_hz: natural frequency of the hop pair of G_red (:func:`wheel_hop_mode_near`).
         wheel_hop_eq27_hz: eq. (27) for this corner.
         quarter_car: the classic 2-DOF quarter car of this corner (Appendix D).
+
+    Doubts are data: :attr:`flags` (a frozenset of :class:`BuildFlag`) and
+    :attr:`diagnostics` (each flag with its numbers); :attr:`warnings` are the
+    texts made from them, for people.
     """
 
     model: ModalModel
@@ -153,6 +285,18 @@ class BuildResult:
     """Unstable Maxwell-artefact poles of G (rad/s) replaced by their steady state."""
     uncertainty: Uncertainty | None = None
     """Standard errors from the fit's covariance (:func:`gqcar.uncertainty.propagate`)."""
+    sampling: Sampling | None = None
+    """The recording's time grid (MODEL.json ``tests``), when known."""
+    supported: SupportedRange | None = None
+    """The frequency range the recording supports (:func:`gqcar.uncertainty.supported_range`;
+    needs :attr:`uncertainty` and :attr:`sampling`)."""
+    model_form: ModelFormComparison | None = None
+    """Order j against j+1 (:func:`gqcar.uncertainty.compare_orders`), when compared."""
+    model_form_status: ModelFormStatus | None = None
+    """Whether and why (not) order j was compared with j+1; numbers in ``model_form_values``."""
+    model_form_values: Mapping[str, float | int | str] | None = None
+    input_diagnostics: tuple[BuildWarning, ...] = ()
+    """Warnings that need more than the reduction (supported range, model form)."""
 
     # ------------------------------------------------------------ shortcuts
     @property
@@ -180,13 +324,16 @@ class BuildResult:
         return self.reduction.hsv
 
     @property
-    def warnings(self) -> tuple[str, ...]:
-        """Doubts about the reduction: a discarded Hankel singular value that is not small.
+    def diagnostics(self) -> tuple[BuildWarning, ...]:
+        """The build's doubts as data: :class:`BuildWarning` (a :class:`BuildFlag` and numbers).
 
-        ``2 * sum(discarded HSV)`` bounds the H-infinity error of the reduction; a
-        first discarded value above :data:`HSV_WARN_RATIO` of the largest means a
-        mode of G_ii is missing from G_red (the reference vehicle's 18.4 Hz frame
-        torsion at order 6).
+        * :attr:`BuildFlag.HANKEL_VALUE_DISCARDED`: ``2 * sum(discarded HSV)`` bounds the
+          H-infinity error of the reduction; a first discarded value above
+          :data:`HSV_WARN_RATIO` of the largest means a mode of G_ii is missing from
+          G_red (the reference vehicle's 18.4 Hz frame torsion at order 6);
+        * :attr:`BuildFlag.NO_HOP_PAIR`: the pair of G_red nearest eq. (27) is further
+          than :data:`HOP_WARN_RATIO` from it;
+        * the supported-range and model-form flags (:attr:`input_diagnostics`).
         """
         out = []
         hsv = self.hsv
@@ -196,19 +343,46 @@ class BuildResult:
                 hsv.size,
             )
             out.append(
-                f"order {self.order} discards a Hankel singular value of {hsv[self.order]:.3g} "
-                f"({100 * hsv[self.order] / hsv[0]:.1f}% of the largest; error bound "
-                f"{self.reduction.error_bound:.3g}): G_red misses a mode of G_ii; order {better} "
-                f"keeps every value above {100 * HSV_WARN_RATIO:g}%"
+                BuildWarning(
+                    BuildFlag.HANKEL_VALUE_DISCARDED,
+                    {
+                        "order": int(self.order),
+                        "hsv": float(hsv[self.order]),
+                        "percent": float(100 * hsv[self.order] / hsv[0]),
+                        "error_bound": float(self.reduction.error_bound),
+                        "better": int(better),
+                        "limit_percent": 100 * HSV_WARN_RATIO,
+                    },
+                )
             )
         ratio = self.wheel_hop_hz / self.wheel_hop_eq27_hz
         if not 1 / HOP_WARN_RATIO <= ratio <= HOP_WARN_RATIO:
             out.append(
-                f"G_red has no pole pair near the wheel-hop estimate of eq. (27) "
-                f"({self.wheel_hop_eq27_hz:.2f} Hz): the nearest, {self.wheel_hop_hz:.2f} Hz, is "
-                f"another mode; the reduction kept that mode instead of the hop: raise the order"
+                BuildWarning(
+                    BuildFlag.NO_HOP_PAIR,
+                    {"eq27_hz": float(self.wheel_hop_eq27_hz), "hop_hz": float(self.wheel_hop_hz)},
+                )
             )
-        return tuple(out)
+        return tuple(out) + tuple(self.input_diagnostics)
+
+    @property
+    def flags(self) -> frozenset[BuildFlag]:
+        """The :class:`BuildFlag` members raised (:attr:`diagnostics`)."""
+        return frozenset(w.flag for w in self.diagnostics)
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """The messages of :attr:`diagnostics`, in their order (for people, not programs)."""
+        return tuple(w.message for w in self.diagnostics)
+
+    @property
+    def model_form_text(self) -> str | None:
+        """The report's model-form line: the comparison, or why there is none."""
+        if self.model_form is not None:
+            return self.model_form.message
+        if self.model_form_status is None:
+            return None
+        return self.model_form_status.message(**(self.model_form_values or {}))
 
     @property
     def D_red(self) -> float:
@@ -276,6 +450,10 @@ class BuildResult:
             "residualized_poles_rad_s": list(self.residualized),
             "uncertainty": None if self.uncertainty is None else self.uncertainty.to_dict(),
             "warnings": list(self.warnings),
+            "flags": [w.flag.name for w in self.diagnostics],
+            "diagnostics": [w.to_dict() for w in self.diagnostics],
+            "supported_range": None if self.supported is None else self.supported.to_dict(),
+            "model_form": self._model_form_json(),
             "quarter_car": {
                 "sprung_mass_kg": qc.sprung_mass_kg,
                 "unsprung_mass_kg": qc.unsprung_mass_kg,
@@ -298,6 +476,18 @@ class BuildResult:
             },
             **self.extra,
         }
+
+    def _model_form_json(self) -> dict | None:
+        if self.model_form_status is None:
+            return None
+        out = {
+            "status": self.model_form_status.name,
+            "message": self.model_form_text,
+            **dict(self.model_form_values or {}),
+        }
+        if self.model_form is not None:
+            out["comparison"] = self.model_form.to_dict()
+        return out
 
     def tf_text(self, digits: int = 2) -> str:
         """G_red(s) in the paper's Appendix C form, e.g. ``(1.1s^5 + ...)/(s^6 + ...)``."""
@@ -336,7 +526,18 @@ class BuildResult:
             f"  G_red(s) = {self.tf_text()}",
         ]
         if self.uncertainty is not None:
+            lines.append(
+                "  uncertainty (linearised from the fit's covariance, +/- one standard error):"
+            )
             lines += [f"  {x}" for x in self.uncertainty.summary_lines()]
+        if self.supported is not None:
+            lines.append(f"  supported range: {self.supported.describe()}")
+        elif self.uncertainty is not None:
+            lines.append(
+                "  supported range: not determined (MODEL.json names no sampling of the tests)"
+            )
+        if self.model_form_text is not None:
+            lines.append(f"  model form: {self.model_form_text}")
         lines += [f"  WARNING: {w}" for w in self.warnings]
         return "\n".join(lines)
 
@@ -386,6 +587,9 @@ def build(
     proper: str = "keep",
     covariance: ModelCovariance | None = None,
     uncertainty_grid_hz: np.ndarray | None = None,
+    sampling: Sampling | None = None,
+    compare_with: ModalModel | None = None,
+    order_selection: Sequence[Mapping] = (),
 ) -> BuildResult:
     """The chain H -> Hf -> Hn -> G (eq. 6-25) and the balanced reduction of G_ii (section 8).
 
@@ -399,6 +603,16 @@ def build(
         covariance: the fit's parameter covariance (MODEL.json ``covariance``); with it
             the result carries :attr:`BuildResult.uncertainty` on ``uncertainty_grid_hz``
             (default :func:`gqcar.uncertainty.default_frequency_grid`).
+        sampling: the recording's time grid; with ``covariance`` the result names the
+            supported frequency range (:func:`gqcar.uncertainty.supported_range`: Nyquist,
+            highest identified mode, where the 95 % band of |G_ii| is wider than 10 %)
+            and flags the wheel hop and the poles of G_red outside it.
+        compare_with: the fit of the same tests at another order (j+1), for the
+            model-form comparison (:func:`gqcar.uncertainty.compare_orders`; needs
+            ``covariance``).  A MODEL.json holds one order, so this is a second fit;
+            without it the result says that order j+1 was not compared.
+        order_selection: the fit's order-selection table (MODEL.json
+            ``order_selection``): an order j+1 that it rejected is reported as such.
 
     Raises:
         ValueError: unknown wheel/method/proper, order out of range.
@@ -440,6 +654,37 @@ def build(
     real = real_poles(poles)
     qc = QuarterCar.from_car(car, wheel)
     eq27 = qc.wheel_hop_eq27_hz()
+    hop = wheel_hop_mode_near(modes, eq27)
+    unc = (
+        None
+        if covariance is None
+        else propagate(
+            model,
+            covariance,
+            car,
+            wheel,
+            uncertainty_grid_hz,
+            order=int(order),
+            method=method,
+            proper=proper,
+        )
+    )
+    rng, extra = _support(unc, model, sampling, hop, modes)
+    status, values, comparison = _model_form(model, car, unc, rng, compare_with, order_selection)
+    if comparison is not None and comparison.flag is not None:
+        extra += (
+            BuildWarning(
+                BuildFlag.MODEL_FORM,
+                {
+                    "j": comparison.n_pairs[0],
+                    "j1": comparison.n_pairs[1],
+                    "max_z": comparison.max_z,
+                    "percent": 100 * comparison.max_relative_difference,
+                    "at_hz": comparison.at_hz,
+                    "hop_z": comparison.hop_z,
+                },
+            ),
+        )
     return BuildResult(
         model=model,
         car=car,
@@ -451,25 +696,51 @@ def build(
         den=np.asarray(den, float),
         modes=modes,
         real_poles=real,
-        wheel_hop_mode=wheel_hop_mode_near(modes, eq27),
+        wheel_hop_mode=hop,
         wheel_hop_eq27_hz=eq27,
         quarter_car=qc,
         residualized=residualized,
-        uncertainty=(
-            None
-            if covariance is None
-            else propagate(
-                model,
-                covariance,
-                car,
-                wheel,
-                uncertainty_grid_hz,
-                order=int(order),
-                method=method,
-                proper=proper,
-            )
-        ),
+        uncertainty=unc,
+        sampling=sampling,
+        supported=rng,
+        model_form=comparison,
+        model_form_status=status,
+        model_form_values=values,
+        input_diagnostics=extra,
     )
+
+
+def _support(unc, model, sampling, hop, modes):
+    """The supported range and the warnings for the hop and the poles of G_red outside it."""
+    if unc is None or sampling is None:
+        return None, ()
+    rng = supported_range(unc, model, sampling.dt_s, sampling.duration_s)
+    out = []
+    for w in support_warnings(rng, hop.frequency_hz, [m.frequency_hz for m in modes]):
+        values = {"frequency_hz": w.frequency_hz, "low_hz": w.low_hz, "high_hz": w.high_hz}
+        if w.flag in (SupportFlag.HOP_ABOVE, SupportFlag.POLE_ABOVE):
+            values["limit"] = rng.high_limit.value
+        out.append(BuildWarning(_SUPPORT_FLAGS[w.flag], values))
+    return rng, tuple(out)
+
+
+def _model_form(model, car, unc, rng, compare_with, order_selection):
+    """``(ModelFormStatus, its numbers, ModelFormComparison | None)`` of order j against j+1."""
+    j = int(model.n_pairs)
+    j1 = int(compare_with.n_pairs) if compare_with is not None else j + 1
+    values: dict = {"j": j, "j1": j1}
+    row = next((r for r in order_selection if int(r.get("n_pairs", -1)) == j1), None)
+    if row is not None and row.get("admissible") is not None:
+        values["j1_admissible"] = bool(row["admissible"])
+    if unc is None:
+        return ModelFormStatus.NO_UNCERTAINTY, values, None
+    if compare_with is None:
+        if row is not None and row.get("admissible") is False:
+            values["verdict"] = str(row.get("verdict", "inadmissible"))
+            return ModelFormStatus.NOT_ADMISSIBLE, values, None
+        return ModelFormStatus.NOT_AVAILABLE, values, None
+    comparison = compare_orders(model, unc, compare_with, car, rng)
+    return ModelFormStatus.COMPARED, values, comparison
 
 
 def frequency_domain_g_ii(model: ModalModel, car: CarParameters, f_hz, wheel: str = "FL"):

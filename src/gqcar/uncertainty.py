@@ -58,7 +58,11 @@ the curvature of the map (checked by Monte Carlo in ``tests/test_uncertainty.py`
 and ``benchmarks/bench_uncertainty.py``).  The wheel hop of G_red is the exception
 where the reduction switches between poles: its differences are repeated at one
 standard deviation along the dominant axes and
-:attr:`UncertaintyFlag.REDUCED_HOP_NONLINEAR` is raised when they disagree.
+:attr:`UncertaintyFlag.REDUCED_HOP_NONLINEAR` is raised when they depart from the
+tangents by more than a quarter of the hop's standard error beyond the reduction's
+own round-off (:func:`reduction_resolution`, measured per model);
+:attr:`UncertaintyFlag.REDUCED_HOP_AT_RESOLUTION` says when that round-off, not the
+fit, makes most of the standard error (a nearly exact fit).
 """
 
 from __future__ import annotations
@@ -109,9 +113,13 @@ __all__ = [
 FD_STEP_SD = 0.05
 """Central-difference step for the reduced model, in standard deviations along each axis.
 
-Small enough that the second-order term is negligible (the map is smooth on the
-scale of one standard deviation), large enough that the change of the poles is
-far above the reduction's round-off (~1e-10 relative)."""
+Small enough that the third-order term of the central difference is negligible (the
+map is smooth on the scale of one standard deviation, which :func:`_hop_linearity`
+checks for the hop).  The reduction's round-off in the poles is far above machine
+precision (Gramian factors good to ~sqrt(eps) in the directions of tiny Hankel
+values, :mod:`gqcar.lti.reduction`); on a nearly exact fit one step moves the hop
+by only a few round-offs, which :func:`reduction_resolution` measures and
+:attr:`UncertaintyFlag.REDUCED_HOP_AT_RESOLUTION` reports."""
 
 COVARIANCE_FORMAT = "gqcar.uncertainty.ModelLayout/1"
 """``layout`` of the ``covariance`` object of MODEL.json (:meth:`ModelCovariance.to_dict`)."""
@@ -119,7 +127,12 @@ COVARIANCE_FORMAT = "gqcar.uncertainty.ModelLayout/1"
 NONLINEAR_AXES = 4
 """Axes (largest contributions to the G_red hop variance) re-differenced at one sd."""
 NONLINEAR_RTOL = 0.25
-"""A one-sd difference off the local derivative by more than this flags the G_red hop."""
+"""One-sd secants off the tangents by more than this fraction of the G_red hop's standard
+error (beyond round-off) flag it as not locally linear (:func:`_hop_linearity`)."""
+RESOLUTION_PROBES = 6
+"""Reductions at void perturbations that measure the round-off of the G_red hop."""
+RESOLUTION_STEP_SD = 1e-6
+"""Size of those perturbations in standard deviations (far below any information)."""
 
 COV_RTOL = 1e-12
 """Eigenvalues of Cov(theta) below this fraction of the largest are dropped (the ties)."""
@@ -767,6 +780,11 @@ class UncertaintyFlag(Enum):
         "reduction switches between poles): its standard error understates the spread; use "
         "the full-order hop or a band-limited reduction"
     )
+    REDUCED_HOP_AT_RESOLUTION = (
+        "the standard error of the wheel hop of G_red is at the round-off resolution of the "
+        "balanced reduction (the fit is nearly exact): it is an upper bound; the full-order "
+        "hop's standard error is exact"
+    )
     REDUCED_HOP_UNMATCHED = (
         "a perturbed G_red lost its wheel-hop pair (no pole within 20 % of it): the reduced "
         "model's hop is not a smooth function of the fit here, its standard error is omitted"
@@ -857,25 +875,20 @@ class Uncertainty:
         return tuple(f.message for f in sorted(self.flags, key=lambda f: f.name))
 
     def summary_lines(self) -> list[str]:
-        """Report lines: ``wheel hop 12.21 +/- 0.31 Hz`` style."""
-        out = [f"  DC gain {self.dc_gain:.5g} +/- {self.dc_gain_std:.2g} m/m (full order)"]
-        if self.wheel_hop is not None:
-            h = self.wheel_hop
-            out.append(
-                f"  wheel hop (G_red) {h.frequency_hz:.2f} +/- {h.frequency_hz_std:.2f} Hz, "
-                f"zeta {h.damping_ratio:.3f} +/- {h.damping_ratio_std:.3f}"
-            )
-        if self.wheel_hop_full is not None:
-            h = self.wheel_hop_full
-            out.append(
-                f"  wheel hop (full G) {h.frequency_hz:.2f} +/- {h.frequency_hz_std:.2f} Hz, "
-                f"zeta {h.damping_ratio:.3f} +/- {h.damping_ratio_std:.3f}"
-            )
+        """Report lines: ``wheel hop 12.21 +/- 0.31 Hz`` style (two significant digits of
+        the standard error, the value to the same decimal)."""
+        out = [f"  DC gain {_pm(self.dc_gain, self.dc_gain_std)} m/m (full order)"]
+        for what, h in (("G_red", self.wheel_hop), ("full G", self.wheel_hop_full)):
+            if h is not None:
+                out.append(
+                    f"  wheel hop ({what}) {_pm(h.frequency_hz, h.frequency_hz_std)} Hz, "
+                    f"zeta {_pm(h.damping_ratio, h.damping_ratio_std, 3)}"
+                )
         for p in self.reduced_poles:
             if p is not self.wheel_hop:
                 out.append(
-                    f"  pole of G_red {p.frequency_hz:.3f} +/- {p.frequency_hz_std:.2g} Hz, "
-                    f"zeta {p.damping_ratio:.3f} +/- {p.damping_ratio_std:.2g}"
+                    f"  pole of G_red {_pm(p.frequency_hz, p.frequency_hz_std, 3)} Hz, "
+                    f"zeta {_pm(p.damping_ratio, p.damping_ratio_std, 3)}"
                 )
         return out + [f"  NOTE: {w}" for w in self.warnings]
 
@@ -902,6 +915,16 @@ class Uncertainty:
             "flags": sorted(f.name for f in self.flags),
             "method": "linearised (delta method) from the fit's Gauss-Newton covariance",
         }
+
+
+def _pm(x: float, sd: float, min_decimals: int = 2) -> str:
+    """``x +/- sd`` with two significant digits of ``sd`` and ``x`` to the same decimal."""
+    if not (math.isfinite(sd) and sd > 0):
+        return f"{x:.{min_decimals}f} +/- {sd:.2g}"
+    decimals = max(min_decimals, 1 - int(math.floor(math.log10(sd))))
+    if decimals > 8:  # far below any displayed digit of x: give the std on its own
+        return f"{x:.{min_decimals + 3}g} +/- {sd:.2g}"
+    return f"{x:.{decimals}f} +/- {sd:.{decimals}f}"
 
 
 def _finite(x: float) -> float | None:
@@ -1089,11 +1112,13 @@ def propagate(
             except (ValueError, np.linalg.LinAlgError):
                 flags.add(UncertaintyFlag.REDUCTION_FAILED)
             else:
-                reduced_poles, hop_red, red_abs, red_std, dc_red_std, lost, nonlin = red
+                reduced_poles, hop_red, red_abs, red_std, dc_red_std, lost, nonlin, fine = red
                 if lost:
                     flags.add(UncertaintyFlag.REDUCED_HOP_UNMATCHED)
                 if nonlin:
                     flags.add(UncertaintyFlag.REDUCED_HOP_NONLINEAR)
+                if fine:
+                    flags.add(UncertaintyFlag.REDUCED_HOP_AT_RESOLUTION)
     return Uncertainty(
         wheel=wheel,
         freq_hz=f,
@@ -1168,24 +1193,99 @@ def _reduced_fd(theta0, L, j, car, i, f, order, method, proper, eq27):
     k = int(np.argmin(np.abs(p0 - hop0.pole)))
     hop = None if lost[k] else poles[k]
     std = np.sqrt(np.sum(dabs**2, axis=1))
-    nonlinear = False
+    nonlinear = at_resolution = False
     if hop is not None:
-        # the same differences at one standard deviation along the axes that carry most of
-        # the hop's variance: a hop that moves differently there is not locally linear
-        df = np.real(np.conj(p0[k]) * dp[k]) / abs(p0[k])
-        top = np.argsort(-np.abs(df))[:NONLINEAR_AXES]
-        for a in top:
-            f_pm = []
-            for sign in (1.0, -1.0):
-                red = reduced_model(theta0 + sign * L[:, a], j, car, i, order, method, proper)
-                p = red.poles()
-                p = p[p.imag > 0]
-                f_pm.append(abs(p[np.argmin(np.abs(p - p0[k]))]) if p.size else np.nan)
-            wide = (f_pm[0] - f_pm[1]) / 2.0
-            if not abs(wide - df[a]) <= NONLINEAR_RTOL * max(abs(df[a]), 1e-6 * abs(p0[k])):
-                nonlinear = True
-                break
-    return poles, hop, np.abs(g0), std, float(np.linalg.norm(ddc)), bool(lost[k]), nonlinear
+        df = np.real(np.conj(p0[k]) * dp[k]) / abs(p0[k])  # d|p| per standard deviation
+        nonlinear, at_resolution = _hop_linearity(
+            theta0, L, j, car, i, order, method, proper, p0[k], df, h
+        )
+    return (
+        poles,
+        hop,
+        np.abs(g0),
+        std,
+        float(np.linalg.norm(ddc)),
+        bool(lost[k]),
+        nonlinear,
+        at_resolution,
+    )
+
+
+def _hop_of(red, p_ref: complex) -> float:
+    """|p| (rad/s) of the upper-half-plane pole of ``red`` nearest ``p_ref`` (NaN: none)."""
+    p = red.poles()
+    p = p[p.imag > 0]
+    return float(abs(p[np.argmin(np.abs(p - p_ref))])) if p.size else float("nan")
+
+
+def reduction_resolution(theta0, L, j, car, i, order, method, proper, p_ref: complex) -> float:
+    """Round-off of the G_red hop |p| (rad/s): its largest change under void perturbations.
+
+    The balanced reduction of a G_ii of several dozen states computes its poles to
+    far worse than machine precision: the Cholesky-type Gramian factors are good to
+    about ``sqrt(eps)`` in the directions of tiny Hankel values
+    (:mod:`gqcar.lti.reduction`), and the error is heavy-tailed (occasional jumps
+    several times the typical one).  :data:`RESOLUTION_PROBES` reductions at
+    ``theta0 + e L z`` (``z`` standard normal, ``e`` = :data:`RESOLUTION_STEP_SD`:
+    a change inside the fitted model class that moves the hop by a millionth of its
+    standard error) measure it; the largest deviation is kept (a conservative bound).
+    """
+    hop0 = _hop_of(reduced_model(theta0, j, car, i, order, method, proper), p_ref)
+    rng = np.random.default_rng(0)  # fixed: the same result for the same model
+    r = max(L.shape[1], 1)
+    dev = []
+    for _ in range(RESOLUTION_PROBES):
+        z = rng.standard_normal(L.shape[1]) / math.sqrt(r)
+        th = theta0 + RESOLUTION_STEP_SD * (L @ z)
+        dev.append(_hop_of(reduced_model(th, j, car, i, order, method, proper), p_ref) - hop0)
+    return float(np.max(np.abs(dev)))
+
+
+def _hop_linearity(theta0, L, j, car, i, order, method, proper, p_hop, df, h):
+    """``(nonlinear, at_resolution)`` of the G_red hop (flags REDUCED_HOP_NONLINEAR and
+    REDUCED_HOP_AT_RESOLUTION).
+
+    The delta method is right when, along each axis, the hop at +/- one standard
+    deviation ``f+-`` is the tangent ``f0 +- df`` (d|p| per sd).  Its departures are
+    the odd part ``(f+ - f-)/2 - df`` (the secant is not the tangent) and the even part
+    ``(f+ + f-)/2 - f0 = f'' sd^2 / 2``, which adds ``f''^2 sd^4 / 2 = 2 even^2`` to the
+    variance of a Gaussian input.  What matters is the *total* standard error
+    ``S = sqrt(sum df^2)``: the flag fires when ``sqrt(sum odd^2 + 2 even^2)`` over
+    the :data:`NONLINEAR_AXES` axes that carry most of the variance exceeds
+    :data:`NONLINEAR_RTOL` of ``S`` by more than three times what the reduction's
+    round-off ``delta`` (:func:`reduction_resolution`) explains (``delta / (sqrt 2 h)``
+    in each tangent, ``delta / sqrt 2`` in each secant, ``1.22 delta`` in each even
+    part).  A per-axis relative test (the old criterion) compared round-off with
+    round-off on noise-free fits, where one standard deviation moves the hop by less
+    than ten round-offs.
+
+    ``at_resolution``: the round-off of the tangents, ``sqrt(r) delta / (sqrt 2 h)``
+    over all ``r`` axes, is more than :data:`NONLINEAR_RTOL` of ``S``: the G_red hop's
+    standard error is mostly round-off (an upper bound).
+    """
+    delta = reduction_resolution(theta0, L, j, car, i, order, method, proper, p_hop)
+    hop0 = _hop_of(reduced_model(theta0, j, car, i, order, method, proper), p_hop)
+    r = df.size
+    total = float(np.sqrt(np.sum(df**2)))
+    tangent_noise = delta / (math.sqrt(2.0) * h)
+    at_resolution = math.sqrt(r) * tangent_noise > NONLINEAR_RTOL * total
+    top = np.argsort(-np.abs(df))[:NONLINEAR_AXES]
+    miss = []
+    for a in top:
+        fp, fm = (
+            _hop_of(reduced_model(theta0 + sg * L[:, a], j, car, i, order, method, proper), p_hop)
+            for sg in (1.0, -1.0)
+        )
+        odd = (fp - fm) / 2.0 - df[a]  # the secant's departure from the tangent
+        even = (fp + fm) / 2.0 - hop0  # f'' sd^2 / 2: adds 2 even^2 to the variance
+        miss.append(odd**2 + 2.0 * even**2)
+    miss = np.asarray(miss)
+    if not np.all(np.isfinite(miss)):  # the hop pair vanished within one sd
+        return True, at_resolution
+    # round-off in each term: tangent_noise^2 + delta^2 / 2 (odd), 2 * 1.5 delta^2 (even)
+    noise = math.sqrt(top.size * (tangent_noise**2 + 3.5 * delta**2))
+    nonlinear = float(np.sqrt(np.sum(miss))) > NONLINEAR_RTOL * total + 3.0 * noise
+    return nonlinear, at_resolution
 
 
 # ------------------------------------------------- where the data say nothing

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -28,6 +29,9 @@ from gqcar.io.car_toml import apply_override, get_value
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar
+
+if TYPE_CHECKING:  # gqcar.build loads JAX; the table's types need it only for checking
+    from gqcar.build import BuildFlag
 
 SCALES = (0.75, 1.0, 1.25)
 """Table 4: 75, 100 and 125 % of the baseline unsprung mass."""
@@ -51,6 +55,15 @@ class WheelHopRow:
     car: CarParameters
     notes: tuple[str, ...] = ()
     """Doubts from :attr:`gqcar.build.BuildResult.warnings` (e.g. G_red kept no hop pair)."""
+    flags: frozenset[BuildFlag] = frozenset()
+    """The same doubts as data (:attr:`gqcar.build.BuildResult.flags`): what code reads."""
+
+    @property
+    def hop_missing(self) -> bool:
+        """G_red kept another mode instead of the hop (:attr:`BuildFlag.NO_HOP_PAIR`)."""
+        from gqcar.build import BuildFlag
+
+        return BuildFlag.NO_HOP_PAIR in self.flags
 
 
 def wheel_hop_table(
@@ -106,6 +119,7 @@ def wheel_hop_table(
                 paper_reduced_hz=paper[1],
                 car=c,
                 notes=res.warnings,
+                flags=res.flags,
             )
         )
     return rows
@@ -123,10 +137,9 @@ def format_wheel_hop_table(rows: Sequence[WheelHopRow], wheel: str = "FL") -> st
         lines.append(
             f"{r.unsprung_mass_kg:8.2f} {100 * r.scale:6.0f}% {r.eq27_hz:8.2f} {r.reduced_hz:8.2f} "
             f"{r.full_order_hz:8.2f} {r.reference_hz:10.2f} {rel:+9.1f}%   "
-            f"{r.paper_eq27_hz:10.1f} {r.paper_reduced_hz:11.1f}"
-            + ("  *" if any("wheel-hop" in n for n in r.notes) else "")
+            f"{r.paper_eq27_hz:10.1f} {r.paper_reduced_hz:11.1f}" + ("  *" if r.hop_missing else "")
         )
-    if any(any("wheel-hop" in n for n in r.notes) for r in rows):
+    if any(r.hop_missing for r in rows):
         lines.append(
             "  * G_red kept another mode instead of the hop (no pole pair near eq. (27)): "
             "its value is not a wheel hop; raise the order"

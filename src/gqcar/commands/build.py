@@ -1,7 +1,7 @@
 """``gqcar build``: the chain H -> Hf -> Hn -> G and the reduced model of G_ii.
 
     gqcar build MODEL.json CAR.toml [--order 6] [--wheel FL] [--method matchdc|truncate]
-                [--proper keep|drop] -o RESULT.json [--plot DIR]
+                [--proper keep|drop] [--compare MODEL2.json] -o RESULT.json [--plot DIR]
 
 Order, wheel and method default to the car TOML's optional [reduction]
 table, else 6, FL, matchdc; flags override.  --proper keep (default) keeps
@@ -9,6 +9,10 @@ the feedthrough of the DC-matched reduced model; drop removes the s^n
 numerator term as the paper did by hand (Appendix C).  --plot DIR writes
 Figure 11 (G_red vs full G_ii) and Figure 17 (vs the classic quarter car)
 into DIR, which is created if missing (a file of that name is an error).
+With the fit's covariance the report gives standard errors, names the
+frequency range the recording supports and warns when the wheel hop or a
+pole of G_red lies outside it; --compare MODEL2.json (the same tests fitted
+at order j+1) adds the model-form comparison of the two orders.
 
 Before anything is computed: the inputs are read and checked (the car TOML
 with its plausibility checks, the flags, MODEL.json, the output paths),
@@ -28,7 +32,15 @@ from gqcar.errors import InputError
 from gqcar.io.car_toml import REDUCTION_METHODS
 from gqcar.io.model_json import read_model, read_model_with_covariance
 
-__all__ = ["METHODS", "check_output_dir", "check_output_file", "read_model", "run", "settings"]
+__all__ = [
+    "METHODS",
+    "check_output_dir",
+    "check_output_file",
+    "fit_context",
+    "read_model",
+    "run",
+    "settings",
+]
 
 METHODS = REDUCTION_METHODS
 PROPER = ("keep", "drop")
@@ -50,6 +62,12 @@ def add_parser(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, help="RESULT.json to write")
     p.add_argument(
         "--plot", default=None, metavar="DIR", help="write Figures 11 and 17 into DIR (created)"
+    )
+    p.add_argument(
+        "--compare",
+        default=None,
+        metavar="MODEL2.json",
+        help="the same tests fitted at order j+1: compare the model forms (j vs j+1)",
     )
     p.set_defaults(run=run)
 
@@ -126,6 +144,43 @@ def check_order(model, car, order: int, wheel: str, source: str) -> None:
         raise InputError(_order_limit_message(order, limit))
 
 
+def fit_context(path, doc: dict | None = None):
+    """``((dt_s, duration_s) | None, order-selection rows)`` from a MODEL.json already read.
+
+    The sampling is the coarsest ``dt_s`` and the shortest ``duration_s`` of the
+    file's ``tests`` (written by ``gqcar fit``), for :class:`gqcar.build.Sampling`;
+    None when the file names none (a hand-made model).  A ``tests`` entry that is
+    there but malformed is an :class:`InputError` naming the file and the key.
+    No numerical code is loaded.
+    """
+    import math
+
+    if doc is None:
+        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    tests = doc.get("tests")
+    rows = doc.get("order_selection") or []
+    rows = [r for r in rows if isinstance(r, dict)] if isinstance(rows, list) else []
+    if not isinstance(tests, dict) or not tests:
+        return None, rows
+    dts, durations = [], []
+    for corner, t in tests.items():
+        for key, into in (("dt_s", dts), ("duration_s", durations)):
+            v = t.get(key) if isinstance(t, dict) else None
+            number = isinstance(v, int | float) and not isinstance(v, bool)
+            if not number or not math.isfinite(v) or v <= 0:
+                raise InputError(
+                    f"{path}: tests.{corner}.{key}: must be a positive number (s), got {v!r}; "
+                    "refit with gqcar fit or remove the tests entry"
+                )
+            into.append(float(v))
+    if min(durations) <= max(dts):
+        raise InputError(
+            f"{path}: tests: the shortest duration_s {min(durations):g} s is not longer than "
+            f"the coarsest dt_s {max(dts):g} s; refit with gqcar fit"
+        )
+    return (max(dts), min(durations)), rows
+
+
 def run(args) -> int:
     from gqcar.io.car_toml import read_car
     from gqcar.io.model_json import check_static_compliance
@@ -133,13 +188,22 @@ def run(args) -> int:
     car = read_car(args.car)  # first: it never needs the numerical code
     order, wheel, method = settings(args, car)
     model, covariance = read_model_with_covariance(args.model)
+    sampling, order_rows = fit_context(args.model)
+    other = None
+    if args.compare is not None:
+        other = read_model(args.compare)
+        if other.n_pairs == model.n_pairs:
+            raise InputError(
+                f"{args.compare}: --compare: has {other.n_pairs} pairs like {args.model}; "
+                f"give the fit of the same tests at order {model.n_pairs + 1}"
+            )
     out = check_output_file(args.output)
     plot_dir = None if args.plot is None else check_output_dir(args.plot)
     check_static_compliance(model, car, str(args.model))
     if order < 1:
         check_order(model, car, order, wheel, str(args.model))
 
-    from gqcar.build import build
+    from gqcar.build import Sampling, build
     from gqcar.io.atomic import atomic_write_text
 
     try:
@@ -151,6 +215,9 @@ def run(args) -> int:
             method=method,
             proper=args.proper,
             covariance=covariance,
+            sampling=None if sampling is None else Sampling(*sampling),
+            compare_with=other,
+            order_selection=order_rows,
         )
     except InputError:
         raise
