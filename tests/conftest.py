@@ -12,8 +12,19 @@
   ``import expfit``, so that a test module that starts JAX before importing
   expfit still gets it.
 
-These are environment variables only; conftest imports no project code, so
-a broken import surfaces in the test that needs it.
+Under ``--dist loadscope`` the files that repeat the same fits of ``data/fox``
+(``test_cli_demo.py`` runs ``gqcar demo``; ``test_validation.py`` checks the
+same numbers in-process) form one scope, so they run on one worker, the demo
+first: the second reuses the programs JAX traced and compiled for the first,
+in memory (the persistent cache saves only XLA's compilation, not the tracing,
+which is most of a warm fit's cost).
+
+It also holds the session-scoped fixtures of the expensive fits that several
+test files need (the bundled ``data/fox`` step tests, the recommended automatic
+order fit, the paper's j = 3 without constraints).  With ``--dist loadscope``
+each worker computes a fixture at most once, whichever files it runs.  Project
+modules are imported inside the fixtures only, so a broken import surfaces in
+the test that needs it.
 """
 
 from __future__ import annotations
@@ -22,6 +33,8 @@ import hashlib
 import os
 import tempfile
 from pathlib import Path
+
+import pytest
 
 _ROOT = Path(__file__).resolve().parents[1]
 
@@ -34,3 +47,59 @@ def _shared_cache_dir() -> str:
 os.environ.setdefault("EXPFIT_COMPILE_CACHE", _shared_cache_dir())
 if not os.environ.get("EXPFIT_KEEP_XLA_FLAGS"):
     os.environ.setdefault("PJRT_NPROC", "1")
+
+
+@pytest.fixture(scope="session")
+def fox_reference():
+    """The reference vehicle that ``data/fox`` was simulated on (its exact answers)."""
+    from gqcar.reference import fox_like
+
+    return fox_like()
+
+
+@pytest.fixture(scope="session")
+def fox_tests():
+    """The bundled ``data/fox`` step tests (T = 0.02 s, 1.5 s, 1 kN); absent data fail."""
+    from gqcar.commands.demo import find_data, step_test_files
+    from gqcar.io.steptest_csv import read_step_tests
+
+    d = find_data("fox")
+    assert d is not None, "data/fox is missing from the checkout"
+    return read_step_tests(step_test_files(d))
+
+
+@pytest.fixture(scope="session")
+def fox_recommended(fox_tests):
+    """The recommended fit of ``data/fox``: automatic order, x(0) = x'(0) = 0."""
+    from gqcar.identify import fit_step_tests
+
+    return fit_step_tests(fox_tests, "auto", constraints=True)
+
+
+@pytest.fixture(scope="session")
+def fox_j3_free(fox_tests):
+    """The paper's setting on ``data/fox``: j = 3, no initial-state constraints."""
+    from gqcar.identify import fit_step_tests
+
+    return fit_step_tests(fox_tests, 3, constraints=False)
+
+
+# files that pay for the same fits: one loadscope scope (one worker, in file order)
+SHARED_SCOPES = {
+    "tests/test_cli_demo.py": "data-fox-fits",
+    "tests/test_validation.py": "data-fox-fits",
+}
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    """``--dist loadscope`` with :data:`SHARED_SCOPES` merged; other modes unchanged."""
+    if config.getoption("dist", None) != "loadscope":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class SharedScopeScheduling(LoadScopeScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            return SHARED_SCOPES.get(nodeid.split("::", 1)[0]) or super()._split_scope(nodeid)
+
+    return SharedScopeScheduling(config, log)

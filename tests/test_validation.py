@@ -16,6 +16,11 @@ at 18.4 Hz, of the fitted one 3.12%; the full-order chain from the fit is at
 15 Hz (below the torsion mode), the order-6 miss over 0.1-25 Hz equal to the
 exact G_11's own order-6 miss (the reduction, not the fit), and the full
 0.1-25 Hz criterion at order 8.
+
+Each row of the README table "G_11 against the exact one" is asserted within
+twice its documented figures (a "0.000 %" within 1e-5).  The fits are the
+session fixtures of ``tests/conftest.py`` (shared with the other files that
+need the same fits of ``data/fox``).
 """
 
 from __future__ import annotations
@@ -24,36 +29,40 @@ import numpy as np
 import pytest
 
 from gqcar.build import build
-from gqcar.commands.demo import find_data, step_test_files
 from gqcar.corners import CORNERS
-from gqcar.identify import fit_step_tests
-from gqcar.io.steptest_csv import read_step_tests
 from gqcar.params import paper_baseline
-from gqcar.reference import fox_like
 from gqcar.validation import compare_build
 
+# README "G_11 against the exact one": (max rel. error 0.1-25 Hz, DC gain, wheel hop,
+# 0.5-4 Hz band, 8-16 Hz band) as fractions; None where the README shows "-".
+DOC_RED6 = (0.0312, 0.0, 0.0121, 0.0103, 0.194)
+DOC_FULL = (0.0018, 0.0, 0.0001, 0.0001, 0.0239)
+DOC_J3_FREE = (0.0359, 0.00007, None, 0.0011, 0.39)
+ZERO = 1e-5  # "0.000 %" is below 5e-6; twice that
+
+
+def _within_twice(e, doc) -> None:
+    got = (
+        e.max_rel_error,
+        e.dc_gain_rel_error,
+        e.wheel_hop_rel_error,
+        e.body_band_error,
+        e.hop_band_error,
+    )
+    names = ("max", "dc", "hop", "body band", "hop band")
+    for name, g, d in zip(names, got, doc, strict=True):
+        if d is not None:
+            assert g <= max(2 * d, ZERO), name
+
 
 @pytest.fixture(scope="module")
-def ref():
-    return fox_like()
+def ref(fox_reference):
+    return fox_reference
 
 
 @pytest.fixture(scope="module")
-def tests(ref):
-    d = find_data("fox")
-    if d is not None:
-        return read_step_tests(step_test_files(d))
-    return ref.step_tests(dt_s=0.02, duration_s=1.5, force_N=1000.0)
-
-
-@pytest.fixture(scope="module")
-def recommended(tests):
-    return fit_step_tests(tests, "auto", constraints=True)
-
-
-@pytest.fixture(scope="module")
-def built(recommended):
-    return build(recommended.model, paper_baseline(), order=6, wheel="FL")
+def built(fox_recommended):
+    return build(fox_recommended.model, paper_baseline(), order=6, wheel="FL")
 
 
 @pytest.fixture(scope="module")
@@ -61,12 +70,23 @@ def comparison(built, ref):
     return compare_build(built, ref)
 
 
-def test_data_is_the_reference_vehicle(tests, ref):
-    assert tests.excited == CORNERS
-    t = tests["FL"]
+def test_data_is_the_reference_vehicle(fox_tests, ref):
+    assert fox_tests.excited == CORNERS
+    t = fox_tests["FL"]
     assert t.dt_s == pytest.approx(0.02) and t.time_s[-1] == pytest.approx(1.5)
     exact = ref.step_response(t.time_s, corners=("FL",))[:, :, 0].T
     np.testing.assert_allclose(t.receptance_m_per_N, exact, atol=1e-6 * np.abs(exact).max())
+
+
+def test_readme_rows_order6_and_full_order(comparison):
+    """The G_red and full-order rows of the README table, within twice each figure."""
+    _within_twice(comparison.reduced, DOC_RED6)
+    _within_twice(comparison.full, DOC_FULL)
+    # order 6 drops the frame torsion pair: the miss is real, near 18.4 Hz
+    assert comparison.reduced.max_rel_error > 0.03
+    # the hop band is where the step tests inform least: G_red is far off there, the
+    # full-order chain is not (an error that swapped the two would fail here)
+    assert comparison.reduced.hop_band_error > 5 * comparison.full.hop_band_error
 
 
 def test_dc_gain_within_half_percent(comparison):
@@ -105,29 +125,35 @@ def test_order6_miss_is_the_reduction_not_the_fit(comparison, built, ref):
     assert 17.5 < comparison.reduced.worst_frequency_hz < 19.5
 
 
-def test_order8_meets_all_targets(recommended, ref):
-    r8 = build(recommended.model, paper_baseline(), order=8)
+def test_order8_meets_all_targets(fox_recommended, ref):
+    r8 = build(fox_recommended.model, paper_baseline(), order=8)
     c8 = compare_build(r8, ref)
     assert c8.reduced.max_rel_error <= 0.03
     assert c8.reduced.dc_gain_rel_error <= 0.005
     assert c8.reduced.wheel_hop_rel_error <= 0.02  # the hop pair, not the 18.4 Hz torsion
 
 
-def test_quarter_car_and_paper_j3_reported(comparison, tests, ref, capsys):
+def test_quarter_car_and_paper_j3_rows(comparison, fox_j3_free, ref, capsys):
+    """The classic quarter car and the paper's j = 3 rows of the README table."""
     from gqcar.build import frequency_domain_g_ii
     from gqcar.validation import errors, frequency_grid
 
     qc = comparison.quarter_car
+    # the classic quarter car's DC gain is 1 (its static deflection cancels); the exact
+    # G_11(0) is not (the other wheels carry part of the body): |1 - G(0)| / G(0)
     assert qc.dc_gain == pytest.approx(1.0)
+    dc_ref = comparison.reference_dc_gain
+    assert qc.dc_gain_rel_error == pytest.approx(abs(1.0 - dc_ref) / dc_ref, rel=1e-9)
     assert qc.max_rel_error > 0.1  # it cannot reach them: the point of the paper
-    j3 = fit_step_tests(tests, 3, constraints=False)
     f = frequency_grid()
     car = paper_baseline()
     exact = ref.ground_to_body(2j * np.pi * f, car)[:, 0, 0]
-    g3 = frequency_domain_g_ii(j3.model, car, f)
-    dc3 = float(np.real(frequency_domain_g_ii(j3.model, car, [0.0])[0]))
-    e3 = errors(f, g3, exact, dc3, comparison.reference_dc_gain, None, 1.0)
+    g3 = frequency_domain_g_ii(fox_j3_free.model, car, f)
+    dc3 = float(np.real(frequency_domain_g_ii(fox_j3_free.model, car, [0.0])[0]))
+    e3 = errors(f, g3, exact, dc3, dc_ref, None, comparison.reference_wheel_hop_hz)
     with capsys.disabled():
         print("\n" + comparison.table("auto"))
         print(f"{'j=3 unconstr., full G'.ljust(22)} {e3.row()}")
-    assert np.isfinite(e3.max_rel_error)
+    _within_twice(e3, DOC_J3_FREE)
+    # three pairs cannot carry the frame torsion either: a real miss, worse than auto's
+    assert e3.max_rel_error > 0.5 * DOC_J3_FREE[0] > comparison.full.max_rel_error

@@ -169,13 +169,29 @@ def run(args) -> int:
     print(res.summary())
 
     print("\n== 3. errors against the reference vehicle's exact G_11 ==")
-    cmp = compare_build(res, ref)
+    from gqcar.validation import errors
+
+    # the exact G_11 on the validation grid, once: the order-6, order-8 and j = 3
+    # comparisons below all use it (the reference's modal solve is the slow part)
+    f = frequency_grid()
+    i = 0
+    exact = ref.ground_to_body(2j * np.pi * f, car)[:, i, i]
+    cmp = compare_build(res, ref, f_hz=f)
     print(cmp.table("auto"))
     # why order 6 sits at ~3%: G_11 has four significant pole pairs in 0.1-25 Hz
-    # (body, wheel hop, frame torsion); order 8 keeps the torsion pair too
+    # (body, wheel hop, frame torsion); order 8 keeps the torsion pair too.  Same car,
+    # so compare_build's reference DC gain and wheel hop are reused, not recomputed.
     res8 = build(rec.model, car, order=8, wheel="FL")
-    cmp8 = compare_build(res8, ref)
-    print(f"{'auto G_red, order 8'.ljust(22)} {cmp8.reduced.row()}")
+    red8 = errors(
+        f,
+        res8.reduced.frequency_response(2j * np.pi * f)[:, 0, 0],
+        exact,
+        res8.dc_gain_reduced,
+        cmp.reference_dc_gain,
+        res8.wheel_hop_hz,
+        cmp.reference_wheel_hop_hz,
+    )
+    print(f"{'auto G_red, order 8'.ljust(22)} {red8.row()}")
     hsv = res.hsv
     print(
         f"  Hankel singular values 7-9: {hsv[6]:.3g} {hsv[7]:.3g} {hsv[8]:.3g}: order 6 drops the "
@@ -183,13 +199,8 @@ def run(args) -> int:
     )
     # the j = 3 unconstrained fit: the state-space chain is refused (improper H);
     # the frequency-domain chain still gives its full-order G_11
-    f = frequency_grid()
-    i = 0
-    exact = ref.ground_to_body(2j * np.pi * f, car)[:, i, i]
     g3 = frequency_domain_g_ii(j3.model, car, f, "FL")
     dc3 = float(np.real(frequency_domain_g_ii(j3.model, car, [0.0], "FL")[0]))
-    from gqcar.validation import errors
-
     e3 = errors(f, g3, exact, dc3, cmp.reference_dc_gain, None, cmp.reference_wheel_hop_hz)
     print(f"{'j=3 unconstr., full G'.ljust(22)} {e3.row()}   (frequency-domain chain)")
     try:
@@ -279,7 +290,7 @@ def run(args) -> int:
     model_doc = rec.to_model_json()
     result = res.to_result_json()
     result["validation"] = cmp.to_dict()
-    result["validation"]["reduced_order_8"] = cmp8.reduced.to_dict()
+    result["validation"]["reduced_order_8"] = red8.to_dict()
     result["paper_j3_unconstrained"] = {
         "n_pairs": 3,
         "frequency_domain_full_order": e3.to_dict(),
