@@ -122,13 +122,28 @@ def evaluate(x: jax.Array, problem: Problem, factored: bool = True) -> dict:
     return out
 
 
-@partial(jax.jit, static_argnames=("solver",))
-def _solve_and_evaluate_packed(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
-    leaves = jax.tree.leaves(_solve_and_evaluate(x0, problem, solver))
-    return jnp.concatenate([jnp.ravel(v).astype(jnp.float64) for v in leaves])
+def _layout_key(x0, problem: Problem, solver: LevenbergMarquardt) -> tuple:
+    return (problem.structure, np.shape(problem.data["tau"]), np.shape(x0), solver)
 
 
 _LAYOUTS: dict = {}
+"""Output layout of :func:`_solve_and_evaluate_packed` per problem shape (recorded at trace)."""
+
+
+@partial(jax.jit, static_argnames=("solver",))
+def _solve_and_evaluate_packed(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
+    leaves, treedef = jax.tree.flatten(_solve_and_evaluate(x0, problem, solver))
+    # The layout is recorded while tracing (a host-side effect that runs exactly when
+    # the shapes are new, also when the compiled code then comes from the persistent
+    # cache): a separate jax.eval_shape would trace the whole solver a second time.
+    specs, start = [], 0
+    for v in leaves:  # (slice, shape, dtype or None when already float64)
+        size = int(np.prod(v.shape, dtype=int))
+        cast = None if v.dtype == np.float64 else v.dtype
+        specs.append((slice(start, start + size), v.shape, cast))
+        start += size
+    _LAYOUTS[_layout_key(x0, problem, solver)] = (treedef, specs)
+    return jnp.concatenate([jnp.ravel(v).astype(jnp.float64) for v in leaves])
 
 
 def solve_and_evaluate(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
@@ -138,20 +153,8 @@ def solve_and_evaluate(x0: jax.Array, problem: Problem, solver: LevenbergMarquar
     counters and codes are exact in it): one dispatch and one transfer per fit,
     where a transfer per array costs more than the arithmetic at these sizes.
     """
-    key = (problem.structure, np.shape(problem.data["tau"]), np.shape(x0), solver)
-    layout = _LAYOUTS.get(key)
-    if layout is None:
-        shapes = jax.eval_shape(partial(_solve_and_evaluate, solver=solver), x0, problem)
-        leaves, treedef = jax.tree.flatten(shapes)
-        specs, start = [], 0
-        for v in leaves:  # (slice, shape, dtype or None when already float64)
-            size = int(np.prod(v.shape, dtype=int))
-            cast = None if v.dtype == np.float64 else v.dtype
-            specs.append((slice(start, start + size), v.shape, cast))
-            start += size
-        layout = _LAYOUTS[key] = (treedef, specs)
-    treedef, specs = layout
     flat = np.asarray(_solve_and_evaluate_packed(x0, problem, solver))
+    treedef, specs = _LAYOUTS[_layout_key(x0, problem, solver)]
     leaves = [
         flat[sl].reshape(shape) if cast is None else flat[sl].reshape(shape).astype(cast)
         for sl, shape, cast in specs
