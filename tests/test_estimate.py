@@ -321,3 +321,94 @@ def test_bad_blocks_raise() -> None:
         initial_estimate([(_T, _Y), (_T[:18], _Y[:, :18])], n_pairs=3)
     with pytest.raises(ValueError, match=r"same number of channels"):
         initial_estimate([(_T, _Y), (_T, _Y[:3])], n_pairs=3, method="paper")
+
+
+# --------------------------------------------------------------------------- #
+# the snapshot factor: structured (channel rotation + Hankel Gram) vs. direct
+# --------------------------------------------------------------------------- #
+
+
+def reference_hankel_poles(y: np.ndarray, step: float, n_pairs: int) -> np.ndarray:
+    """The ``"hankel"`` candidates computed the direct way, sorted by omega: (p, 2).
+
+    Explicit (d, C) snapshot matrices of every channel's increments, an
+    explicit Cholesky factor for the whitening, the SVD of X itself and of
+    [X; X'] for TLS, no factorisation shortcut: the textbook algorithm of the
+    module docstring (what the module computed before its factor was
+    structured), slow but independent of the code under test except for the
+    Gavish-Donoho rule.
+    """
+    from expfit.estimate import gavish_donoho_rank
+
+    z = np.diff(y, axis=1)
+    n = y.shape[1]
+    d = max(4 * n_pairs, min((n - 1) // 2, 400))
+    win = [np.lib.stride_tricks.sliding_window_view(row, d) for row in z]
+    x = np.hstack([w[:-1].T for w in win])
+    xp = np.hstack([w[1:].T for w in win])
+    chol = np.linalg.cholesky(2 * np.eye(d) - np.eye(d, k=1) - np.eye(d, k=-1))
+    x, xp = np.linalg.solve(chol, x), np.linalg.solve(chol, xp)
+    s = np.linalg.svd(x, compute_uv=False)
+    r = gavish_donoho_rank(s, x.shape, n_signal=2 * n_pairs)
+    v = np.linalg.svd(np.vstack([x, xp]), full_matrices=False)[2][:r].T
+    x, xp = x @ v, xp @ v  # TLS: both onto the leading right singular vectors
+    u, s_p, vt = np.linalg.svd(x, full_matrices=False)
+    lam = np.linalg.eigvals(u[:, :r].T @ xp @ vt[:r].T / s_p[:r])
+    keep = (np.angle(lam) > 1e-10) & (np.angle(lam) < np.pi * (1 - 1e-3)) & (np.abs(lam) < 1)
+    sw = np.log(lam[keep]) / step
+    out = np.column_stack([-sw.real, sw.imag])
+    return out[np.argsort(out[:, 1])]
+
+
+def candidate_poles(est: InitialEstimate) -> np.ndarray:
+    out = np.column_stack([est.candidates.sigma, est.candidates.omega])
+    return out[np.argsort(out[:, 1])]
+
+
+@pytest.fixture
+def gram_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Send every rotated channel but the first through the Hankel Gram (the
+    long-record fallback), whatever the problem size."""
+    import expfit.estimate as mod
+
+    monkeypatch.setattr(mod, "_QR_BUDGET_FLOPS", 0.0)
+    monkeypatch.setattr(mod, "_QR_LEAD_FLOPS", 0.0)
+    monkeypatch.setattr(mod, "_FACTOR_CACHE", {})
+
+
+def test_hankel_gram_equals_explicit_product() -> None:
+    from expfit.estimate import _hankel_gram
+
+    z = np.random.default_rng(3).normal(size=(7, 263))
+    for w in (1, 2, 41, 263):
+        h = np.vstack([np.lib.stride_tricks.sliding_window_view(row, w) for row in z])
+        # Sums of ~260 products of O(1) terms: round-off ~ 1e-14 of the largest entry.
+        np.testing.assert_allclose(_hankel_gram(z, w), h.T @ h, rtol=0, atol=1e-12 * 263)
+
+
+@pytest.mark.parametrize("path", ["default", "gram"])
+def test_structured_factor_matches_direct_algorithm(path: str, request) -> None:
+    """Same candidates as the direct algorithm to 1e-9 (issue: results unchanged)."""
+    if path == "gram":
+        request.getfixturevalue("gram_only")
+    t = np.arange(600) * 0.01
+    y = synth(t, SIGMA3, OMEGA3, 24, seed=11)
+    y += 1e-3 * np.std(y) * np.random.default_rng(12).normal(size=y.shape)
+    est = initial_estimate(t, y, 4)
+    ref = reference_hankel_poles(y, 0.01, 4)
+    got = candidate_poles(est)
+    assert got.shape == ref.shape
+    # Both are backward stable; measured agreement ~1e-12.  1e-9 is the issue's bar.
+    np.testing.assert_allclose(got, ref, rtol=1e-9)
+
+
+def test_gram_path_noise_free_keeps_exact_rank_and_poles(gram_only: None) -> None:
+    """Noise-free data through the Gram fallback: the round-off floor it reports
+    keeps the rank at the signal's and the poles exact."""
+    t = np.arange(400) * 0.01
+    sigma = np.array([1.5, 2.5, 4.0, 3.0, 5.0])
+    omega = np.array([8.0, 15.0, 25.0, 33.0, 41.0])
+    y = synth(t, sigma, omega, 16, seed=4)
+    est = initial_estimate(t, y, 5)
+    assert est.rank == (10,)
+    assert_poles(est, sigma, omega, rtol=1e-6)

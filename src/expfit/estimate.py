@@ -55,7 +55,8 @@ threshold for an unknown noise level (Gavish & Donoho 2014,
 ``tau = omega(beta) * median(S)``, the median taken after the ``2 n_pairs``
 expected signal values so that it lies in the noise bulk), never below a
 relative floor of ``1e-10`` so that noise-free data keep exactly their signal
-subspace.
+subspace (nor below the round-off level of the factor described below, which
+is higher only for long, clean, many-channel records).
 
 Prewhitening (``whiten=True``, default): white measurement noise on ``x``
 becomes MA(1) noise on the increments, with covariance ``tridiag(-1, 2, -1)``
@@ -74,16 +75,25 @@ records.  Before the reduced operator is formed,
 of ``[X; X']`` (TLS-DMD, Hemati, Rowley, Deem & Cattafesta 2017); noise-free
 data already lie in that subspace, so exact eigenvalues are unchanged.
 
-The SVD is taken of the small triangular factor of ``[X^T, X'^T]``,
-accumulated chunk by chunk, so memory stays ``O(d^2)`` however long the
-record is; the singular values are those of ``X`` (``L^-1 X`` when whitened).
+The snapshot matrices are never formed.  Column ``k`` of ``X`` and of ``X'``
+are the first and the last ``d`` entries of one window ``z[k : k + d + 1]``,
+so everything above is computed from a ``(d + 1, d + 1)`` factor ``F`` with
+``F^T F = W^T W``, ``W`` the stacked windows of every channel: SVDs of
+``d x (d + 1)`` matrices, whatever the record length (the singular values
+are those of ``X``, ``L^-1 X`` when whitened).  ``F`` comes from a QR of the
+windows of the few leading components of the channels (rotated by their
+singular vectors, which leaves ``W^T W`` unchanged) and from the Gram
+matrix of the windows of the rest, built from FFT correlations without
+forming it: ``O(m n log n + m d^2)`` plus the QR, instead of ``O(m n d^2)``
+(see ``_snapshot_factor``; 256 channels x 10,000 samples take seconds, not
+minutes).  The result equals that of a dense QR of the windows to round-off.
 
 Default number of delays: ``d = max(4 n_pairs, min((n - 1) // 2, 400))`` where
 ``n`` is the length of the shortest block with that step: a square-ish
 Hankel matrix per channel (best noise averaging), at least twice the
 ``2 n_pairs`` poles asked for (head-room for modes the caller did not ask for
 and for the Gavish-Donoho median to sit in the noise), capped so that the
-``O(C d^2)`` factorisation stays cheap (``C = m (n - d)`` snapshots).  A
+``O(d^3)`` SVDs stay cheap.  A
 record sampled much faster than its modes needs a delay window ``d T`` of at
 least half the slowest period; when the result shows otherwise a warning
 suggests decimating (``Y[:, ::q]``, exact for
@@ -127,6 +137,7 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+import scipy.fft
 import scipy.linalg
 from numpy.typing import ArrayLike, NDArray
 
@@ -142,7 +153,8 @@ RANK_FLOOR = 1e-10
 #: Relative tolerance on the sampling step (grouping of blocks; uniformity is
 #: checked by :func:`expfit.validate.validate_block` with the same value).
 STEP_RTOL = 1e-6
-#: Upper bound on the default number of delays (cost is O(C d^2)).
+#: Upper bound on the default number of delays (the factor costs O(m n d^2)
+#: at most, for the channels that go through the QR, and the SVDs O(d^3)).
 MAX_DEFAULT_DELAYS = 400
 #: Eigenvalues with |lambda| below this decay by 1e6 per sample: not a mode
 #: that a sampled record can identify (typically the null space of ``D``).
@@ -346,59 +358,148 @@ def _whiten(m: FloatArray) -> FloatArray:
     return scipy.linalg.solve_banded((1, 0), lower, m)
 
 
-_FACTOR_CACHE: dict[tuple, tuple[FloatArray, int]] = {}
+_FACTOR_CACHE: dict[tuple, tuple[FloatArray, int, float]] = {}
 _FACTOR_CACHE_SIZE = 4
+#: Rotated components whose channel singular value is below this fraction of
+#: the largest are round-off or nearly so: their Hankel Gram is formed directly.
+_GRAM_RTOL = 1e-7
+#: Flops allowed for the exact QR of the windows of every component above
+#: ``_GRAM_RTOL`` (a few seconds at most) ...
+_QR_BUDGET_FLOPS = 2e9
+#: ... and, when those are more (noisy data), for the leading ones only.
+_QR_LEAD_FLOPS = 5e8
+#: Window rows per incremental QR update.
+_QR_CHUNK_ROWS = 8192
 
 
-def _snapshot_factor(rows: list[FloatArray], d: int) -> tuple[FloatArray, int]:
-    """Triangular factor of ``[X^T, X'^T]`` and the snapshot count, memoised.
+def _hankel_gram(z: FloatArray, w: int) -> FloatArray:
+    """``sum_i H_i^T H_i`` of the length-``w`` sliding windows of the rows of ``z``, exactly.
 
-    Order selection asks for the estimate of every order j on the same data;
-    the factor depends only on the data and ``d``, and is by far the most
-    expensive step on long records, so the last few are kept (keyed by a hash
-    of the data: results are identical with or without the cache).
+    ``H_i`` has rows ``z_i[k : k + w]``, ``k = 0..L-1`` with ``L = n - w + 1``.
+    Its Gram is Toeplitz up to a correction built one delay at a time:
+    ``G[a, b] = sum_k z[k+a] z[k+b]``, so ``G[0, b]`` is a lagged correlation
+    (one FFT per row instead of ``L w^2`` flops) and
+    ``G[a+1, b+1] = G[a, b] + z[L+a] z[L+b] - z[a] z[b]`` (one rank-2 update
+    per row, summed over rows and accumulated along the diagonals).  Cost
+    ``O(p n log n + p w^2)`` for ``p`` rows instead of ``O(p n w^2)``.
+    """
+    p, n = z.shape
+    n_win = n - w + 1
+    if p == 0:
+        return np.zeros((w, w))
+    # Lags 0..w-1 of sum_i sum_{k<L} z_i[k] z_i[k+b]: no wrap-around once nfft >= n.
+    nfft = scipy.fft.next_fast_len(n, real=True)
+    head = scipy.fft.rfft(z[:, :n_win], nfft, axis=1)
+    full = scipy.fft.rfft(z, nfft, axis=1)
+    first = scipy.fft.irfft(np.einsum("ij,ij->j", head.conj(), full), nfft)[:w]
+    tail, lead = z[:, n_win : n_win + w - 1], z[:, : w - 1]
+    corr = np.zeros((w, w))
+    corr[1:, 1:] = tail.T @ tail - lead.T @ lead
+    # G[a, a+j] = first[j] + sum_{s<=a} corr[s, s+j]: cumulative sums along diagonals.
+    a, j = np.triu_indices(w)
+    j = j - a
+    diag_major = np.zeros((w, w))  # diag_major[j, a] = corr[a, a+j]
+    diag_major[j, a] = corr[a, a + j]
+    upper = np.cumsum(diag_major, axis=1)[j, a] + first[j]
+    gram = np.zeros((w, w))
+    gram[a, a + j] = upper
+    return np.triu(gram, 1).T + gram
+
+
+def _snapshot_factor(incs: list[FloatArray], d: int) -> tuple[FloatArray, int, float]:
+    """A factor ``F`` with ``F^T F = W^T W`` for the stacked delay windows ``W``, memoised.
+
+    ``W`` stacks, for every channel ``z`` of every block, the windows
+    ``w_k = z[k : k + d + 1]`` (k = 0..len-d-1): ``[X^T, X'^T] = W [S_1, S_2]``
+    with ``S_1``, ``S_2`` selecting the first and the last ``d`` entries, so
+    ``X = (F S_1)^T Q^T`` and ``X' = (F S_2)^T Q^T`` for an orthonormal ``Q``
+    that is never needed (everything downstream depends on ``F^T F`` only).
+
+    Exact and cheap, in three steps per block:
+
+    1. the channels are rotated by the left singular vectors of the block's
+       increments, ``Z = U S V^T -> U^T Z``: at every delay ``k`` this is an
+       orthogonal map of the rows ``(c, k)`` of ``W``, so ``W^T W`` is
+       unchanged, and the signal gathers in the leading rotated channels;
+    2. the windows of the leading ones (all whose singular value exceeds
+       ``_GRAM_RTOL`` of the largest, or as many as ``_QR_BUDGET_FLOPS``
+       allows, at least ``n_signal + 4``) go through an incremental QR, as a
+       dense factorisation of the whole ``W`` would;
+    3. the rest -- noise, or round-off for noise-free data -- through the Gram
+       of its windows (:func:`_hankel_gram`, no ``O(len d^2)`` product per
+       channel), whose round-off, ``eps ||W_rest||^2``, is far below that of
+       the QR of the whole: squaring only costs accuracy on singular values
+       that are themselves small compared with ``||W_rest||``, and the bulk of
+       a noise spectrum is not.
+
+    The factors are stacked and reduced by one more QR.  Also returned: the
+    snapshot count and the round-off floor of the singular values of ``W``
+    that step 3 leaves, ``sqrt(4 eps trace(G_rest))`` (the computed Gram's
+    spurious eigenvalues of noise-free data are ``eps trace`` in size): 0 up to
+    round-off when every significant component went through the QR, and
+    the level below which a singular value is not resolved when the budget
+    sent significant ones through step 3 (long, clean, many-channel records).
+
+    Order selection asks
+    for the estimate of every order on the same data; the factor depends only
+    on the data and ``d`` (and the leading-component count, which depends on
+    the order only through its floor), so the last few are kept, keyed by a
+    hash of the data: results are identical with or without the cache.
     """
     digest = hashlib.sha1()
-    for z in rows:
+    for z in incs:
+        digest.update(str(z.shape).encode())
         digest.update(np.ascontiguousarray(z).tobytes())
-        digest.update(b"|")
     key = (d, digest.hexdigest())
     hit = _FACTOR_CACHE.get(key)
     if hit is not None:
         return hit
-    target = max(8 * d, 4096)  # snapshot columns per QR update
-    r_fac = np.zeros((0, 2 * d))
-    buf: list[FloatArray] = []
-    nbuf = 0
+    w = d + 1
+    parts: list[FloatArray] = []
     n_cols = 0
-
-    def flush() -> None:
-        nonlocal r_fac, buf, nbuf
-        if buf:
-            r_fac = np.linalg.qr(np.vstack([r_fac, *buf]), mode="r")
-            buf, nbuf = [], 0
-
-    for z in rows:
-        # Rows of `win` are delay vectors h_k (k = 0..len-d); X^T = win[:-1], X'^T = win[1:].
-        win = np.lib.stride_tricks.sliding_window_view(z, d)
-        for a in range(0, win.shape[0] - 1, target):
-            b = min(a + target, win.shape[0] - 1)
-            buf.append(np.hstack([win[a:b], win[a + 1 : b + 1]]))
-            nbuf += b - a
-            n_cols += b - a
-            if nbuf >= target:
-                flush()
-    flush()
-
-    r_fac.flags.writeable = False  # shared through the cache
-    _FACTOR_CACHE[key] = (r_fac, n_cols)
+    gram_trace = 0.0
+    for z in incs:
+        n_win = z.shape[1] - d  # windows of length d + 1
+        n_cols += z.shape[0] * n_win
+        # Left singular vectors of z from its triangular factor (z^T = Q R, so
+        # z = R^T Q^T): no (m, n) right factor is ever formed.
+        tri = np.linalg.qr(z.T, mode="r")
+        u, s, _ = scipy.linalg.svd(tri.T, full_matrices=False)
+        rot = u.T @ z  # (min(m, n-1), n-1) rows, the same W^T W
+        n_big = int(np.count_nonzero(s > _GRAM_RTOL * s[0])) if s[0] > 0 else 0
+        per = 2.0 * n_win * w * w  # flops of the QR of one component's windows
+        n_lead = n_big if n_big * per <= _QR_BUDGET_FLOPS else int(_QR_LEAD_FLOPS // per)
+        n_lead = min(n_big, max(n_lead, 1))
+        r_fac = np.zeros((0, w))
+        chunk: list[FloatArray] = []
+        n_chunk = 0
+        for row in rot[:n_lead]:
+            win = np.lib.stride_tricks.sliding_window_view(row, w)
+            for a in range(0, n_win, _QR_CHUNK_ROWS):
+                chunk.append(win[a : a + _QR_CHUNK_ROWS])
+                n_chunk += chunk[-1].shape[0]
+                if n_chunk >= _QR_CHUNK_ROWS:
+                    r_fac = np.linalg.qr(np.vstack([r_fac, *chunk]), mode="r")
+                    chunk, n_chunk = [], 0
+        if chunk:
+            r_fac = np.linalg.qr(np.vstack([r_fac, *chunk]), mode="r")
+        parts.append(r_fac)
+        if n_lead < rot.shape[0]:
+            gram = _hankel_gram(rot[n_lead:], w)
+            gram_trace += float(np.trace(gram))
+            lam, vec = scipy.linalg.eigh(gram)
+            parts.append(np.sqrt(np.clip(lam, 0.0, None))[:, None] * vec.T)
+    f_fac = np.linalg.qr(np.vstack(parts), mode="r")
+    f_fac.flags.writeable = False  # shared through the cache
+    floor = math.sqrt(4.0 * np.finfo(np.float64).eps * gram_trace)
+    _FACTOR_CACHE[key] = (f_fac, n_cols, floor)
     while len(_FACTOR_CACHE) > _FACTOR_CACHE_SIZE:
         _FACTOR_CACHE.pop(next(iter(_FACTOR_CACHE)))
-    return r_fac, n_cols
+    return f_fac, n_cols, floor
 
 
 def _hankel_dmd(
-    rows: list[FloatArray],
+    incs: list[FloatArray],
     d: int,
     rank: int | None,
     step: float,
@@ -409,18 +510,21 @@ def _hankel_dmd(
 ) -> _GroupResult:
     """Hankel DMD on per-channel increment series sharing one shift operator.
 
-    ``rows`` are 1-D increment series (eq. 28), one per channel and block.
-    The triangular factor of ``[X^T, X'^T]`` is accumulated in chunks so that
-    the (d, C) snapshot matrices are never formed.
+    ``incs`` are (m_b, n_b - 1) increment arrays (eq. 28), one per block.
+    The (d, C) snapshot matrices are never formed: see :func:`_snapshot_factor`.
     """
-    r_fac, n_cols = _snapshot_factor(rows, d)
-    m1, m2 = r_fac[:, :d].T, r_fac[:, d:].T  # X = M1 Q^T, X' = M2 Q^T
+    f_fac, n_cols, floor = _snapshot_factor(incs, d)
+    m1, m2 = f_fac[:, :d].T, f_fac[:, 1:].T  # X = M1 Q^T, X' = M2 Q^T
     if whiten:
         m1, m2 = _whiten(m1), _whiten(m2)
+        # ||L^-1|| = 1 / sqrt(lambda_min(tridiag(-1, 2, -1))) bounds how far
+        # whitening lifts the unresolved singular values.
+        floor /= 2.0 * math.sin(math.pi / (2.0 * (d + 1)))
     # X = U S (Q W)^T with M1 = U S W^T, and X' V = M2 W.
     u, s, wt = scipy.linalg.svd(m1, full_matrices=False)
     if rank is None:
-        r = gavish_donoho_rank(s, (d, n_cols), n_signal=n_signal)
+        rel_floor = max(RANK_FLOOR, floor / s[0]) if s.size and s[0] > 0 else RANK_FLOOR
+        r = gavish_donoho_rank(s, (d, n_cols), n_signal=n_signal, floor=rel_floor)
     else:
         r = min(rank, int(np.count_nonzero(s > 0)))
     if r == 0:
@@ -646,10 +750,9 @@ def initial_estimate(
                 f"delays={d} (method={method!r}), got {n_min_have}"
             )
         if method == "hankel":
-            rows = [row for z in incs for row in z]
             if rank is not None and rank > d:
                 raise ValueError(f"rank={rank} exceeds the number of delays d={d}")
-            res = _hankel_dmd(rows, d, rank, step, nyquist_margin, whiten, tls, 2 * n_pairs)
+            res = _hankel_dmd(incs, d, rank, step, nyquist_margin, whiten, tls, 2 * n_pairs)
         else:
             res = _paper_dmd(incs, d, step, nyquist_margin)
         results.append(res)

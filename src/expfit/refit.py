@@ -1,4 +1,4 @@
-"""Gradient-based refitting with optax, one dataset or a batch at once.
+"""Refitting from a previous fit: gradient steps (optax) on one dataset, or a batch at once.
 
 After a design change or a repeat test the poles move a little; starting
 from the previous fit, a few gradient steps of an optax optimizer on the
@@ -9,13 +9,26 @@ optimum to round-off in a few dozen steps.  Any optax optimizer can be passed
 (``optax.adam(1e-2)``, ...); those without a line search need more steps.
 
 :func:`refit_batch` refits many datasets of identical structure (same grid,
-channels, ties, constraints) in one jitted call: ``jax.lax.map`` over the
-datasets, ``jax.vmap``-ed over groups of :data:`BATCH_LANES`.  Groups rather
-than one vmap over the whole batch, because (i) under vmap every lane runs
-until the slowest lane's line search ends, and (ii) a single wide vmap of
-this while-loop has hung XLA's CPU runtime here (every run at 100 datasets,
-even with the Eigen-pool workaround of :mod:`expfit._numerics`); groups of 8
-did not, and were faster.
+channels, ties, constraints) in one jitted call.  By default it runs
+:func:`expfit.fit`'s own Levenberg-Marquardt solver (variable projection,
+Kaufman's Jacobian; :func:`expfit.solver.levenberg_marquardt_linearised` is
+pure, so it is ``jax.vmap``-ed over the datasets), each dataset scaled by its
+own RMS exactly as :func:`expfit.fit` scales it: dataset ``d`` ends where
+``expfit.fit(t, Ys[d], j, initial=(previous.sigma, previous.omega))`` ends,
+up to round-off.  LM needs about six iterations here where L-BFGS needs
+dozens of line-search steps, and under ``vmap`` every lane runs until the
+slowest stops, so this is an order of magnitude faster
+(``benchmarks/bench_expfit.py`` measures it).  Batches wider than
+:data:`LM_LANES` go through ``jax.lax.map`` in vmapped groups of that size
+(memory stays bounded).
+
+With ``settings=GradientRefit(...)`` it runs the optax route instead:
+``jax.lax.map`` over the datasets, ``jax.vmap``-ed over groups of
+:data:`BATCH_LANES` (under vmap every lane runs until the slowest lane's line
+search ends, so narrow groups waste less).  Wide vmaps of these loops hung
+XLA's CPU runtime before :mod:`expfit._numerics` pinned it to one worker
+thread (``PJRT_NPROC=1``, which removes that deadlock); 100 datasets in one
+vmap of the LM loop run without it now.
 """
 
 from __future__ import annotations
@@ -30,11 +43,11 @@ import numpy as np
 import optax
 
 from expfit._numerics import in_numerics
-from expfit.fixed_order import finish, make_problem
+from expfit.fixed_order import finish, make_problem, run_solver
 from expfit.problem import Problem
 from expfit.projection import cost, from_physical, to_physical
 from expfit.result import FitResult
-from expfit.solver import SolverReport
+from expfit.solver import LevenbergMarquardt, SolverReport
 from expfit.status import CONVERGED_CODES, SolverStatus
 from expfit.validate import as_blocks, check_inputs, validate_block
 
@@ -140,7 +153,28 @@ def _refit_many(x0, problem, y, group_mean, settings):
 
 
 BATCH_LANES = 8
-"""Datasets advanced together (vmapped) inside the sequential lax.map over the batch."""
+"""optax route: datasets advanced together (vmapped) inside the sequential lax.map."""
+
+LM_LANES = 256
+"""LM route: datasets advanced together (vmapped) inside the sequential lax.map."""
+
+
+@partial(jax.jit, static_argnames=("solver", "lanes"))
+def _lm_many(x0, problem, y, group_mean, y_scale, solver, lanes):
+    """LM (expfit.fit's solver) on every dataset; each lane its own data and scale."""
+
+    def one(args):
+        x0_i, y_i, gm_i, ys_i = args
+        data = dict(problem.data, y=y_i)
+        if gm_i is not None:
+            data["group_mean"] = gm_i
+        p = Problem(
+            data, problem.structure, problem.omega_max, ys_i, problem.u_scale, problem.sigma_max
+        )
+        rep = run_solver(x0_i, p, solver)
+        return rep.x, rep.iterations, rep.status, rep.cost
+
+    return jax.lax.map(one, (x0, y, group_mean, y_scale), batch_size=lanes)
 
 
 def _problem_like(previous: FitResult, blocks, inputs) -> Problem:
@@ -229,13 +263,22 @@ def refit_batch(
     Ys,
     *,
     inputs=None,
-    settings: GradientRefit = GradientRefit(),
+    settings: LevenbergMarquardt | GradientRefit = LevenbergMarquardt(),
 ) -> BatchRefit:
     """Refit ``previous``'s model to each dataset ``Ys[d]`` (D, m, n) on one grid ``t``.
 
     ``inputs``: None (ideal step) or one (n,) input shared by every dataset.
-    One jitted ``jax.vmap`` over the datasets: every dataset starts from the
-    previous fit and runs its own optimizer (steps are counted per dataset).
+    Every dataset starts from ``previous.sigma, previous.omega`` and runs its
+    own solver in one jitted, vmapped call (steps are counted per dataset):
+
+    * ``settings`` a :class:`~expfit.solver.LevenbergMarquardt` (default, the
+      solver of :func:`expfit.fit`): each dataset is scaled by its own RMS,
+      as :func:`expfit.fit` does, so dataset ``d`` gives what
+      ``expfit.fit(t, Ys[d], previous.n_pairs, initial=(previous.sigma,
+      previous.omega))`` gives (same constraints as ``previous``), up to
+      round-off;
+    * ``settings`` a :class:`GradientRefit`: optax steps on the projected
+      cost, as :func:`refit` takes them, on data scaled by ``Ys[0]``'s RMS.
     """
     Ys = np.asarray(Ys, dtype=float)
     if Ys.ndim != 3:
@@ -251,11 +294,28 @@ def refit_batch(
         )
     inputs = check_inputs([(t, Ys[0])], inputs)
     problem = _problem_like(previous, [(t, Ys[0])], inputs)
-    scaled = [problem.with_data(Y) for Y in Ys]
-    y = jnp.stack([p.data["y"] for p in scaled])
-    gm = jnp.stack([p.data["group_mean"] for p in scaled])
-    x0 = jnp.broadcast_to(_start(previous, problem), (Ys.shape[0], 2 * previous.n_pairs))
-    x, steps, status, _, c1 = _refit_many(x0, problem, y, gm, settings)
+    n_sets = Ys.shape[0]
+    x0 = jnp.broadcast_to(_start(previous, problem), (n_sets, 2 * previous.n_pairs))
+    if isinstance(settings, LevenbergMarquardt):
+        # expfit.fit's scaling, dataset by dataset (one grid, no padding): the RMS.
+        y_scale = np.sqrt(np.mean(Ys**2, axis=(1, 2)))
+        zero = np.flatnonzero(~(y_scale > 0))
+        if zero.size:
+            raise ValueError(f"Ys[{zero[0]}] is all zero: nothing to fit")
+        y, gm = _scaled(problem, Ys / y_scale[:, None, None])
+        x, steps, status, c1 = _lm_many(
+            x0, problem, y, gm, jnp.asarray(y_scale), settings, min(n_sets, LM_LANES)
+        )
+        cost = np.asarray(c1) * y_scale**2
+    elif isinstance(settings, GradientRefit):
+        y, gm = _scaled(problem, Ys / problem.y_scale)
+        x, steps, status, _, c1 = _refit_many(x0, problem, y, gm, settings)
+        cost = np.asarray(c1) * problem.y_scale**2
+    else:
+        raise TypeError(
+            f"settings must be a LevenbergMarquardt or a GradientRefit, got "
+            f"{type(settings).__name__}"
+        )
     sigma, omega = jax.vmap(
         lambda v: to_physical(v, problem.omega_max, problem.sigma_max * problem.omega_max)
     )(x)
@@ -264,7 +324,19 @@ def refit_batch(
     return BatchRefit(
         sigma=np.take_along_axis(sigma, order, 1),
         omega=np.take_along_axis(omega, order, 1),
-        cost=np.asarray(c1) * problem.y_scale**2,
+        cost=cost,
         steps=np.asarray(steps),
         converged=np.isin(np.asarray(status), CONVERGED_CODES),
     )
+
+
+def _scaled(problem: Problem, y_scaled: np.ndarray) -> tuple[jax.Array, jax.Array | None]:
+    """(D, m, n) scaled data and (D, U, n) group means, as ``Problem.with_data`` makes them."""
+    if not problem.structure.single_grid:  # refit_batch is on one grid: never here
+        raise ValueError("refit_batch needs one time grid")
+    group = np.asarray(problem.data["group"])
+    n_groups = problem.structure.n_groups
+    onehot = np.zeros((n_groups, group.size))
+    onehot[group, np.arange(group.size)] = 1.0
+    onehot /= onehot.sum(axis=1, keepdims=True)
+    return jnp.asarray(y_scaled), jnp.asarray(np.einsum("gc,dcn->dgn", onehot, y_scaled))
