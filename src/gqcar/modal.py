@@ -44,7 +44,13 @@ FORMAT = "gqcar.ModalModel/2"
 FORMAT_V1 = "gqcar.ModalModel/1"
 
 ZERO_RTOL = 1e-9
-"""x(0) or x'(0) below this fraction of its natural scale counts as zero (flags only)."""
+"""x(0) or x'(0) below this fraction of its natural scale counts as zero.
+
+For x(0) = D the scale is max |H(0)|.  A fitted D that small is round-off (a
+noise-free record of a system without feedthrough fits D ~ 1e-16 |H(0)|), not
+a compliance: in the chain it would put Maxwell poles ~1/(c D) some 1e9 times
+above the band, where no float64 residualisation keeps the DC gain; the
+model is strictly proper (:attr:`ModalModel.has_static_compliance`)."""
 
 
 def _corner(name: str) -> int:
@@ -171,8 +177,15 @@ class ModalModel:
 
     @property
     def has_static_compliance(self) -> bool:
-        """True when D is not identically zero (H has relative degree zero)."""
-        return bool(np.any(self.static_compliance_m_per_N != 0.0))
+        """True when D is above round-off, :data:`ZERO_RTOL` of max |H(0)| (relative degree 0)."""
+        D = self.static_compliance_m_per_N
+        d = float(np.max(np.abs(D)))
+        if d == 0.0:
+            return False
+        r = self.residues_m_per_N
+        p = -np.asarray(self.sigma, float) + 1j * np.asarray(self.omega, float)
+        H0 = D + 2.0 * np.real(-r / p).sum(axis=2)  # H(0) = D + sum_k 2 Re(-r_k / p_k)
+        return d > ZERO_RTOL * float(np.max(np.abs(H0)))
 
     @property
     def initial_velocity_m_per_Ns(self) -> np.ndarray:
