@@ -76,6 +76,15 @@ def _recording(vehicle, dt, duration, noise_rel=0.0, actuator=None, force_noise=
     return tests
 
 
+CASE_NAMES = (
+    "fox T=0.02",
+    "fox 200 Hz noisy",
+    "soft frame 200 Hz",
+    "soft frame noisy",
+    "hydraulic 200 Hz",
+)
+
+
 def cases(quick: bool = False) -> dict:
     fox = fox_like()
     soft = soft_frame_like(12.0)
@@ -242,14 +251,22 @@ def _timed(fn, *args, **kw):
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="three recordings only")
-    ap.add_argument("--only", default=None, help="one recording, by name")
+    ap.add_argument("--only", default=None, help="recordings by name, comma-separated")
+    ap.add_argument(
+        "--merge",
+        action="store_true",
+        help="add to the recordings already in the output file (runs in parallel processes)",
+    )
+    ap.add_argument(
+        "--add", nargs="*", default=(), help="with --merge: also take the recordings of these files"
+    )
     ap.add_argument("-o", "--output", default=str(HERE / "results_peers.json"))
     args = ap.parse_args(argv)
 
     results: dict = {"cases": {}, "metric": "worst relative error over roll, heave, pitch"}
     todo = cases(args.quick)
-    if args.only is not None:
-        todo = {args.only: todo[args.only]}
+    if args.only is not None:  # "" runs nothing: with --merge, rewrites the table
+        todo = {n.strip(): todo[n.strip()] for n in args.only.split(",") if n.strip()}
     for name, (vehicle, tests, t_start) in todo.items():
         t0 = time.perf_counter()
         poles, j = run_gqcar(tests)  # one call: its wall time includes the JAX compile
@@ -271,7 +288,14 @@ def main(argv=None) -> dict:
         results["cases"][name] = row
         print(f"done: {name} (j = {j})", flush=True)
 
-    names = list(results["cases"])
+    out = Path(args.output)
+    if args.merge and out.exists():
+        old = json.loads(out.read_text()).get("cases", {})
+        for extra in args.add:
+            old = {**old, **json.loads(Path(extra).read_text())["cases"]}
+        results["cases"] = {**old, **results["cases"]}
+    order = list(CASE_NAMES)
+    names = sorted(results["cases"], key=lambda n: order.index(n) if n in order else len(order))
     head = f"{'method':<22}" + "".join(f" | {n:^27}" for n in names)
     sub = f"{'':<22}" + "".join(f" | {'sigma %':>8} {'omega %':>8} {'time s':>8}" for _ in names)
     lines = [head, sub, "-" * len(sub)]
@@ -280,7 +304,7 @@ def main(argv=None) -> dict:
         for n in names:
             r = results["cases"][n][meth]
             es, ew = r["err"]
-            cells.append(f" | {100 * es:8.3f} {100 * ew:8.3f} {r['time_s']:8.3f}")
+            cells.append(f" | {100 * es:8.2g} {100 * ew:8.2g} {r['time_s']:8.1f}")
         lines.append(f"{meth:<22}" + "".join(cells))
     lines.append(
         "order j per recording: "
@@ -289,7 +313,7 @@ def main(argv=None) -> dict:
     table = "\n".join(lines)
     print(table)
     results["table"] = table
-    Path(args.output).write_text(json.dumps(results, indent=1, default=float) + "\n")
+    out.write_text(json.dumps(results, indent=1, default=float) + "\n")
     print(f"wrote {args.output}")
     return results
 

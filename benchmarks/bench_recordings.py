@@ -11,7 +11,10 @@ setting.  Per recording, four fits:
   nominal size, x(0) = x'(0) = 0, automatic order (``input="step",
   zero_initial_displacement=True, zero_initial_velocity=True``; the previous
   reader rejected most of these recordings outright, "force not constant");
-* ``after``: today's default (measured force, residual compliance, x'(0) free);
+* ``after``: today's default (measured force with the settled part's trend line,
+  residual compliance, x'(0) free, residual pairs admitted by the automatic order);
+* ``after, force samples``: the same with every recorded force sample fed to the
+  fit (``settled_force="samples"``: the load cell's noise enters the regressor);
 * ``after x'(0)=0``: today's default with x'(0) = 0 (the measured case for the
   default of ``zero_initial_velocity``);
 * ``after FL+RL``: today's default on the FL and RL tests only (section 9).
@@ -37,11 +40,10 @@ from gqcar.steptests import StepTests
 from gqcar.validation import RECORDINGS, body_mode_errors, g_ii_error
 
 HERE = Path(__file__).resolve().parent
-MAX_PAIRS = 6
-
 SETTINGS = {
     "before": dict(input="step", zero_initial_displacement=True, zero_initial_velocity=True),
     "after": dict(),
+    "after, force samples": dict(settled_force="samples"),
     "after x'(0)=0": dict(zero_initial_velocity=True),
     "after FL+RL": dict(),
 }
@@ -54,8 +56,12 @@ def main(argv=None) -> dict:
     ap.add_argument(
         "--only", type=int, default=None, help="one recording (0 = fox, 1.. = RECORDINGS)"
     )
+    ap.add_argument(
+        "--merge", action="store_true", help="keep the other recordings' rows of the output file"
+    )
     args = ap.parse_args(argv)
-    settings = [s.strip() for s in args.settings.split(",")]
+    # "" runs nothing: with --merge, rewrites the table from the output file
+    settings = [s.strip() for s in args.settings.split(",") if s.strip()]
     ref = fox_like()
     car = paper_baseline()
     recs = {"fox T=0.02 ideal step": ref.step_tests(dt_s=0.02, duration_s=1.5)}
@@ -68,7 +74,7 @@ def main(argv=None) -> dict:
         for setting in settings:
             data = StepTests((tests["FL"], tests["RL"])) if "FL+RL" in setting else tests
             t0 = time.perf_counter()
-            ident = fit_step_tests(data, max_pairs=MAX_PAIRS, **SETTINGS[setting])
+            ident = fit_step_tests(data, **SETTINGS[setting])
             wall = time.perf_counter() - t0
             e = np.abs(body_mode_errors(ident.fit.poles, ref))
             g = g_ii_error(ident.model, ref, car)
@@ -84,18 +90,25 @@ def main(argv=None) -> dict:
                 }
             )
             print(json.dumps(rows[-1]), flush=True)
+    out = Path(args.output)
+    if args.merge and out.exists():
+        done = {(r["recording"], r["setting"]) for r in rows}
+        old = json.loads(out.read_text())["rows"]
+        rows = [r for r in old if (r["recording"], r["setting"]) not in done] + rows
+        names = ["fox T=0.02 ideal step", *(r.name for r in RECORDINGS)]
+        rows.sort(key=lambda r: (names.index(r["recording"]), list(SETTINGS).index(r["setting"])))
     lines = [
         "| recording | setting | j | body sigma | body omega | G_11 (0.1-25 Hz) |",
         "|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {r['recording']} | {r['setting']} | {r['j']} | {100 * r['sigma_err']:.2f} % "
-            f"| {100 * r['omega_err']:.2f} % | {100 * r['g11_err']:.2f} % |"
+            f"| {r['recording']} | {r['setting']} | {r['j']} | {100 * r['sigma_err']:.2g} % "
+            f"| {100 * r['omega_err']:.2g} % | {100 * r['g11_err']:.3g} % |"
         )
     table = "\n".join(lines)
     print(table)
-    Path(args.output).write_text(json.dumps({"rows": rows, "table": table}, indent=1) + "\n")
+    out.write_text(json.dumps({"rows": rows, "table": table}, indent=1) + "\n")
     return {"rows": rows, "table": table}
 
 

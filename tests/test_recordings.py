@@ -14,8 +14,7 @@ within 3 %; on ideal-step data the default is no worse than the previous default
 band by construction (it drops the 18.4 Hz frame torsion, see test_validation),
 so order 6 is held to 3 % up to 15 Hz.
 
-Fits are session-scoped and use ``max_pairs=6`` (auto rejects j = 6 on these
-recordings; 7 and 8 would only cost compile time).
+Fits are session-scoped and use the defaults throughout (``max_pairs`` included).
 """
 
 from __future__ import annotations
@@ -33,7 +32,6 @@ from gqcar.steptests import StepTests
 from gqcar.validation import RECORDINGS, body_mode_errors, g_ii_error
 
 DATA = Path(__file__).resolve().parents[1] / "data"
-MAX_PAIRS = 6
 BODY_TOL = 0.01
 G_TOL = 0.03
 
@@ -57,7 +55,7 @@ TESTED = (0, 2)
 def recording_fit(request, ref):
     rec = RECORDINGS[request.param]
     tests = rec.tests(ref)
-    return rec, tests, fit_step_tests(tests, max_pairs=MAX_PAIRS)
+    return rec, tests, fit_step_tests(tests)
 
 
 @pytest.fixture(scope="session")
@@ -67,7 +65,7 @@ def hydraulic():
 
 @pytest.fixture(scope="session")
 def hydraulic_fit(hydraulic):
-    return fit_step_tests(hydraulic, max_pairs=MAX_PAIRS)
+    return fit_step_tests(hydraulic)
 
 
 # --------------------------------------------------------------------------- simulation
@@ -130,6 +128,29 @@ def test_bundled_hydraulic_recording(hydraulic):
         assert fs.drift_pct == pytest.approx(-3.0, abs=1.0)
 
 
+def test_settled_force_line_removes_load_cell_noise(ref):
+    """The default input's settled part is the line through the samples: against the
+    exact (noise-free) force its error is the line's, ~ sigma sqrt(2 / n), not the
+    load cell's sigma (the linear sag is exactly a line; the ringing is gone by then)."""
+    import dataclasses
+
+    from gqcar.identify import _input_history
+
+    rec = RECORDINGS[0]  # 100 Hz: the fewest settled samples of the three
+    noisy = rec.tests(ref)["FL"]
+    clean = dataclasses.replace(rec, force_noise=0.0, displacement_noise_m=0.0).tests(ref)["FL"]
+    k = noisy.time_s - noisy.time_s[0] >= noisy.force_stats.settled_from_s - 1e-9
+    sigma = rec.force_noise * rec.force_N
+    n = int(np.sum(k))
+
+    def rms(kind):
+        return float(np.sqrt(np.mean((_input_history(noisy, kind) - clean.force_N)[k] ** 2)))
+
+    assert rms("samples") == pytest.approx(sigma, rel=4 / np.sqrt(2 * n))  # 4 SE of a std
+    assert rms("trend") < 2 * sigma * np.sqrt(2 / n)
+    np.testing.assert_array_equal(_input_history(noisy, "trend")[~k], noisy.force_N[~k])
+
+
 # --------------------------------------------------------------------------- the fit
 
 
@@ -174,7 +195,7 @@ def test_order6_reduction_below_the_frame_mode(hydraulic_fit, ref, car):
 @pytest.mark.validation
 def test_half_path_within_three_percent(hydraulic, ref, car):
     half = StepTests((hydraulic["FL"], hydraulic["RL"]))
-    ident = fit_step_tests(half, max_pairs=MAX_PAIRS)
+    ident = fit_step_tests(half)
     e = np.abs(body_mode_errors(ident.fit.poles, ref))
     assert np.all(e < G_TOL), e
     assert g_ii_error(ident.model, ref, car) < G_TOL
@@ -193,10 +214,8 @@ def test_step_input_on_hydraulic_data_is_biased(hydraulic, hydraulic_fit, ref):
 @pytest.mark.validation
 def test_ideal_step_same_or_better_than_before(ref, car):
     tests = ref.step_tests(dt_s=0.02, duration_s=1.5)
-    new = fit_step_tests(tests, max_pairs=MAX_PAIRS)
-    old = fit_step_tests(
-        tests, max_pairs=MAX_PAIRS, zero_initial_displacement=True, zero_initial_velocity=True
-    )
+    new = fit_step_tests(tests)
+    old = fit_step_tests(tests, zero_initial_displacement=True, zero_initial_velocity=True)
     assert set(new.input_models.values()) == {"step"}  # an ideal step is fitted as one
     e_new = np.abs(body_mode_errors(new.fit.poles, ref))
     e_old = np.abs(body_mode_errors(old.fit.poles, ref))

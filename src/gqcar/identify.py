@@ -50,11 +50,21 @@ coefficients, no x'(0) = 0 (for FL+RL input reciprocity and lateral symmetry
 stay: the 4x4 model is built on them); the poles stay shared.  It checks the
 data's reciprocity; it is not a better model.
 
-The default order is automatic (BIC over 1..``max_pairs``, :mod:`expfit.order`).
+The default order is automatic: BIC over 1..``max_pairs``, the search of
+:mod:`expfit.order` with one change, *residual pairs* (:func:`residual_pairs`,
+:func:`order_verdict`).  A pair at omega ~ 0, at omega ~ pi/T or beyond the
+resolvable decay is how a sampled record shows the modes above the band
+(aliased frame modes, the transient of the fast ones); expfit's rule rejects
+every order with such a pair, so the order stopped below them and the kept
+pairs absorbed their deterministic share.  Here such a pair is admitted when
+it is well determined; BIC still prices it.  Residual pairs stay in the model
+(they are part of the fitted H); ``model.info["residual_pairs"]`` lists them.
+Measured effect in ``data/README.md`` ("Peer benchmark", "Rig recordings").
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -64,21 +74,26 @@ import numpy as np
 import expfit
 from expfit import FitResult
 from expfit.result import order_selection_lines
+from expfit.status import FitFlag
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
 from gqcar.modal import ModalModel
-from gqcar.steptests import StepTests
+from gqcar.steptests import INPUT_MODELS, StepTests
 
 __all__ = [
     "DEFAULT_ZERO_INITIAL_VELOCITY",
     "INPUT_MODELS",
+    "SETTLED_FORCE_MODELS",
     "Identified",
     "LOW_ORDER_CONSTRAINED",
     "fit_step_tests",
+    "order_verdict",
+    "residual_pairs",
+    "select_order",
 ]
 
-INPUT_MODELS = ("measured", "step")
-"""``input=`` of :func:`fit_step_tests`: the recorded force history, or an ideal step."""
+SETTLED_FORCE_MODELS = ("trend", "samples")
+"""``settled_force=`` of :func:`fit_step_tests` (a measured input's settled part)."""
 
 DEFAULT_ZERO_INITIAL_VELOCITY = False
 """Default of x'(0) = 0 (see the module docstring and ``data/README.md``)."""
@@ -151,12 +166,14 @@ class Identified:
             + (", ".join(cons) if cons else "none"),
             f"  {'k':>2} {'sigma [1/s]':>19} {'omega [rad/s]':>21} {'f_n [Hz]':>17} {'zeta':>17}",
         ]
+        resid = residual_pairs(f)
         for k in range(f.n_pairs):
             lines.append(
                 f"  {k + 1:>2} {f.sigma[k]:>9.4f} ± {f.sigma_se[k]:<7.2g} "
                 f"{f.omega[k]:>10.4f} ± {f.omega_se[k]:<8.2g} "
                 f"{f.frequency_hz[k]:>8.4f} ± {f.frequency_hz_se[k]:<6.2g} "
                 f"{f.damping_ratio[k]:>8.4f} ± {f.damping_ratio_se[k]:<6.2g}"
+                + ("  residual pair (modes above the band)" if resid[k] else "")
             )
         lines.append(f"  input: {self.input_description()}")
         lines.append(
@@ -351,6 +368,213 @@ def _check_order(n_pairs) -> int | str:
     return int(n_pairs)
 
 
+# --------------------------------------------------------------------------- order
+
+
+OMEGA_ZERO_RATIO = 1e-3
+"""omega / (pi/T) below this: a pair on the real axis of the z-plane (as expfit's flag)."""
+OMEGA_NYQUIST_RATIO = 0.98
+"""omega / (pi/T) above this: a pair at the Nyquist frequency (as expfit's flag)."""
+
+
+def residual_pairs(fit: FitResult) -> np.ndarray:
+    """Boolean mask of the fit's *residual pairs*: where a continuous-time mode is not resolved.
+
+    A pair at ``omega ~ 0`` or ``omega ~ pi/T`` (a real z-plane pole, positive or
+    negative) or with a decay beyond expfit's resolution bound
+    (``DECAY_UNRESOLVED_FRACTION * pi / T_min``) is not a mode of the band: it is
+    how the sampled record shows modes above the band -- the reference vehicle's
+    50.5 and 55.3 Hz frame modes alias to 0.5 / 5.3 Hz at T = 0.02 s and to
+    0.99 / 0.89 pi/T at T = 0.01 s, and the fast frame modes leave a transient of a
+    few samples after the step.  Such pairs are the discrete-time counterpart of the
+    residual compliance D: they carry the deterministic share of the modes left out,
+    which D (static) cannot, so that the in-band pairs are not biased by it.
+    """
+    from expfit.diagnostics import DECAY_UNRESOLVED_FRACTION
+
+    dt = max(float(t[1] - t[0]) for t in fit.times)
+    ratio = np.asarray(fit.omega, float) / (np.pi / dt)
+    sigma_max = float(fit.info.get("sigma_max", np.pi / dt))
+    return (
+        (ratio < OMEGA_ZERO_RATIO)
+        | (ratio > OMEGA_NYQUIST_RATIO)
+        | (np.asarray(fit.sigma, float) > DECAY_UNRESOLVED_FRACTION * sigma_max)
+    )
+
+
+_BOUND_FLAGS = frozenset(
+    {
+        FitFlag.OMEGA_AT_ZERO,
+        FitFlag.OMEGA_AT_NYQUIST,
+        FitFlag.DECAY_UNRESOLVED,
+        FitFlag.POORLY_DETERMINED,
+    }
+)
+"""Disqualifying flags that :func:`order_verdict` re-checks pair by pair."""
+
+
+def order_verdict(fit: FitResult) -> tuple[bool, str]:
+    """(admissible, verdict) of one candidate order, residual pairs allowed.
+
+    expfit's rule (``FitResult.admissible``) rejects every pair at a bound of
+    the band, because under noise such a pair is usually a spurious one.  On a
+    record whose modes above the band alias into it, those pairs are not
+    spurious: they are well determined and lower the BIC by orders of
+    magnitude, and rejecting them leaves their share in the in-band pairs (the
+    bias of the default fit on noise-free data/fox, see ``data/README.md``).
+    Here an order is admissible when expfit finds nothing but bound doubts and
+    every pair is determined: each in-band pair's sigma and omega, and each
+    residual pair's sigma (its omega sits at a bound, where a relative
+    standard error means nothing), have a standard error below half the
+    value.  BIC still prices each extra pair, so noise-fitting pairs lose.
+    """
+    bad = sorted((f for f in fit.flags if f.disqualifying and f not in _BOUND_FLAGS), key=str)
+    if bad:
+        return False, "rejected: " + bad[0].summary
+    resid = residual_pairs(fit)
+    sigma, omega = np.asarray(fit.sigma, float), np.asarray(fit.omega, float)
+    loose = (np.asarray(fit.sigma_se) > 0.5 * sigma) | (
+        ~resid & (np.asarray(fit.omega_se) > 0.5 * omega)
+    )
+    if np.any(loose):
+        return False, "rejected: " + FitFlag.POORLY_DETERMINED.summary
+    n = int(np.sum(resid))
+    return True, "admissible" + (f" ({n} residual pair(s))" if n else "")
+
+
+def select_order(fit_order, blocks, max_pairs: int) -> FitResult:
+    """``n_pairs="auto"``: the BIC-best admissible order (:func:`order_verdict`).
+
+    The search of :func:`expfit.order.select_order` (each order from its
+    Appendix B estimate; from the previous optimum plus one pair estimated
+    from its residuals where the estimate finds fewer pairs; stop at a fit to
+    round-off or after two inadmissible orders in a row) with
+    :func:`order_verdict` in place of ``FitResult.admissible``.
+    """
+    from expfit.estimate import initial_estimate
+    from expfit.order import EXACT_RTOL
+
+    if not isinstance(max_pairs, int) or max_pairs < 1:
+        raise InputError(f"max_pairs must be a positive integer, got {max_pairs!r}")
+    max_pairs = min(max_pairs, (min(t.size for t, _ in blocks) - 2) // 2)
+    single = len(blocks) == 1
+
+    def estimate(bl, j):
+        return initial_estimate(bl[0][0] if single else bl, bl[0][1] if single else None, j)
+
+    energy = sum(float(np.sum(Y**2)) for _, Y in blocks)
+    results: list[FitResult] = []
+    rows: list[dict] = []
+    for j in range(1, max_pairs + 1):
+        how, start = "Appendix B estimate", None
+        est = estimate(blocks, j)
+        if est.sigma.size >= j:
+            start = (np.asarray(est.sigma[:j]), np.asarray(est.omega[:j]))
+        elif results:
+            prev = results[-1]
+            try:
+                extra = estimate(
+                    [(t, R) for (t, _), R in zip(blocks, prev.residuals, strict=True)], 1
+                )
+            except ValueError:
+                break
+            if extra.sigma.size == 0:
+                break  # neither the data nor the residual show another mode
+            how = "previous order + residual pair"
+            start = (np.r_[prev.sigma, extra.sigma[:1]], np.r_[prev.omega, extra.omega[:1]])
+        try:
+            res = fit_order(j, start)
+        except ValueError as err:  # too many parameters for the record
+            rows.append(
+                dict(
+                    n_pairs=j,
+                    rss=np.nan,
+                    bic=np.nan,
+                    aic=np.nan,
+                    max_nrmse=np.nan,
+                    verdict=f"rejected: {err}",
+                    chosen=False,
+                    persistent=0,
+                    flags=[],
+                    admissible=False,
+                )
+            )
+            break
+        n, rss, k = res.n_observations, 2.0 * res.cost, res.n_parameters
+        loglik = n * np.log(max(rss, 1e-300) / n)
+        ok, verdict = order_verdict(res)
+        if start is None:
+            ok, verdict = False, "rejected: the Appendix B estimate found no pair"
+        rows.append(
+            dict(
+                n_pairs=j,
+                rss=rss,
+                bic=float(loglik + k * np.log(n)),
+                aic=float(loglik + 2 * k),
+                max_nrmse=float(np.max(res.nrmse)),
+                verdict=verdict,
+                chosen=False,
+                persistent=0,
+                start=how,
+                flags=sorted(f.value for f in res.flags),
+                admissible=ok,
+                residual_pairs=int(np.sum(residual_pairs(res))),
+            )
+        )
+        results.append(res)
+        if rss <= EXACT_RTOL * energy:
+            break
+        if len(rows) >= 2 and not (rows[-1]["admissible"] or rows[-2]["admissible"]):
+            break
+    for a in range(len(results) - 1):
+        pa, pb = results[a].poles, results[a + 1].poles
+        rows[a]["persistent"] = int(sum(np.min(np.abs(pb - p) / abs(p)) < 0.05 for p in pa))
+    admissible = [i for i in range(len(results)) if rows[i]["admissible"]]
+    warn: tuple[str, ...] = ()
+    if admissible:
+        best = min(admissible, key=lambda i: rows[i]["bic"])
+    else:
+        best, warn = 0, ("no order was admissible; the order-1 fit is returned",)
+    rows[best]["chosen"] = True
+    chosen = results[best]
+    note = (
+        f"n_pairs='auto' chose j={chosen.n_pairs} by BIC among admissible orders "
+        f"{[rows[i]['n_pairs'] for i in admissible]} (residual pairs allowed)"
+    )
+    return dataclasses.replace(
+        chosen,
+        order_selection=tuple(rows),
+        warnings=warn + tuple(chosen.warnings),
+        info={**chosen.info, "order_selection": note},
+    )
+
+
+def _input_history(test, settled_force: str) -> np.ndarray:
+    """The force history fed to the fit (N): the samples, or with the settled part's line.
+
+    The load cell's noise is measurement noise: the car is driven by the actuator's
+    smooth force.  Fed sample by sample into the regressor, that noise is filtered by
+    every pole into a coloured error at the body-mode frequencies (errors in the
+    variables), which white-noise least squares reads as signal.  After the rise
+    the reader has already modelled the force as a straight line within its noise
+    (:mod:`gqcar.steptests`, the settled part, under 1 % of ringing left); with
+    ``"trend"`` that line replaces the samples there, so the noise enters only
+    through its two coefficients, averaged over the settled samples.
+    """
+    f = np.asarray(test.force_N, float).copy()
+    if settled_force == "samples":
+        return f
+    t = np.asarray(test.time_s, float) - float(test.time_s[0])
+    k = int(np.searchsorted(t, test.force_stats.settled_from_s - 1e-9 * test.dt_s))
+    if t.size - k < 3:
+        return f
+    tm = float(np.mean(t[k:]))
+    A = np.column_stack([np.ones(t.size - k), t[k:] - tm])
+    coef, *_ = np.linalg.lstsq(A, f[k:], rcond=None)
+    f[k:] = A @ coef
+    return f
+
+
 def _full_from_half(rows: dict[str, np.ndarray]) -> np.ndarray:
     """The 4x4 [excited, point, ...] array from the FL and RL rows (section 9).
 
@@ -382,12 +606,14 @@ def fit_step_tests(
     reciprocity: bool = True,
     lateral_symmetry: bool | None = None,
     max_pairs: int = 8,
+    settled_force: str = "trend",
 ) -> Identified:
     """Fit shared poles, residues and a residual compliance to step tests (eq. 1-5, 11).
 
     Args:
         tests: four tests (FL, FR, RL, RR) or FL and RL only.
-        n_pairs: number j of pairs, or ``"auto"`` (default; BIC, :mod:`expfit.order`).
+        n_pairs: number j of pairs, or ``"auto"`` (default; BIC with residual pairs
+            admitted, :func:`select_order`).
         input: ``"measured"`` (default): each test's recorded force history is the
             input (an ideal-step test is fitted to the ideal step); ``"step"``:
             every force is taken as an ideal step of its nominal size.
@@ -405,6 +631,10 @@ def fit_step_tests(
         lateral_symmetry: tie mirrored channels (FL<->FR, RL<->RR).  None: only
             for FL+RL input, where it is required to build the 4x4 model.
         max_pairs: largest order tried by ``"auto"``.
+        settled_force: for a measured input, the force of the settled part (from
+            :attr:`~gqcar.steptests.ForceStats.settled_from_s` on): ``"trend"``
+            (default) its least-squares straight line, the reader's sag model;
+            ``"samples"`` the recorded samples (:data:`SETTLED_FORCE_MODELS`).
 
     Returns:
         :class:`Identified`.
@@ -414,6 +644,10 @@ def fit_step_tests(
             that is neither four tests nor FL+RL.
     """
     n_pairs = _check_order(n_pairs)
+    if settled_force not in SETTLED_FORCE_MODELS:
+        raise InputError(
+            f"settled_force must be one of {', '.join(SETTLED_FORCE_MODELS)}, got {settled_force!r}"
+        )
     if input not in INPUT_MODELS:
         raise InputError(f"input must be one of {', '.join(INPUT_MODELS)}, got {input!r}")
     if zero_initial_displacement and static_term:
@@ -460,7 +694,7 @@ def fit_step_tests(
         y_blocks.append(np.concatenate([np.asarray(g.receptance_m_per_N, float) for g in group]))
         if len(key) == 3:  # measured: the force per newton of nominal step
             g = group[0]
-            u_blocks.append(np.asarray(g.force_N, float) / g.step_force_N)
+            u_blocks.append(_input_history(g, settled_force) / g.step_force_N)
         else:
             u_blocks.append(np.ones_like(t_blocks[-1]))
         for g in group:
@@ -485,16 +719,23 @@ def fit_step_tests(
     tie_groups = _merge_groups(ties)
 
     single = len(t_blocks) == 1
-    result = expfit.fit(
-        t_blocks[0] if single else t_blocks,
-        y_blocks[0] if single else y_blocks,
-        n_pairs=n_pairs,
-        inputs=(u_blocks[0] if single else u_blocks) if any_measured else None,
-        static_term=static_term,
-        zero_initial_velocity=zv,
-        tie_groups=tie_groups,
-        max_pairs=max_pairs,
-    )
+
+    def fit_order(j: int, initial=None) -> FitResult:
+        return expfit.fit(
+            t_blocks[0] if single else t_blocks,
+            y_blocks[0] if single else y_blocks,
+            n_pairs=j,
+            inputs=(u_blocks[0] if single else u_blocks) if any_measured else None,
+            static_term=static_term,
+            zero_initial_velocity=zv,
+            tie_groups=tie_groups,
+            initial=initial,
+        )
+
+    if n_pairs == "auto":
+        result = select_order(fit_order, list(zip(t_blocks, y_blocks, strict=True)), max_pairs)
+    else:
+        result = fit_order(n_pairs)
 
     r = np.asarray(result.residues, complex)  # (m, j) per newton
     d = np.asarray(result.static, float)  # (m,)
@@ -509,6 +750,7 @@ def fit_step_tests(
             D[CORNERS.index(e), CORNERS.index(p)] = d[c]
     info = {
         "n_pairs_requested": n_pairs,
+        "residual_pairs": [int(k) for k in np.flatnonzero(residual_pairs(result))],
         "input_model": {e: input_of[e] for e in excited},
         "sources": sorted({t.source for t in tests}),
     }
@@ -534,6 +776,7 @@ def fit_step_tests(
         notes.append("every force is an ideal step (constant within its noise): fitted as steps")
     cons = {
         "input": input,
+        "settled_force": settled_force if any_measured else None,
         "static_term": static_term,
         "zero_initial_displacement": zd,
         "zero_initial_velocity": zv,
