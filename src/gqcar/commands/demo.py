@@ -284,7 +284,9 @@ def run(args) -> int:
             from gqcar.plots.fit import plot_fit_orders
 
             # the paper's setting: j = 1, 2, 3 without constraints, the FL and RL tests
-            figures.append(str(plot_fit_orders(tests, (1, 2, 3), out / "figure05_orders.png")))
+            figures.append(
+                str(plot_fit_orders(tests, (1, 2, 3), out / "figure05_orders.png", fits={3: j3}))
+            )
         print("\nfigures: " + ", ".join(figures))
 
     model_doc = rec.to_model_json()

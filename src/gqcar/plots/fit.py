@@ -7,7 +7,7 @@ per test with its four channels FL, FR, RL, RR.
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -71,18 +71,22 @@ def plot_fit_orders(
     path: str | os.PathLike | None = None,
     corners: Sequence[str] = ("FL", "RL"),
     constraints: bool = False,
+    fits: Mapping[int, object] | None = None,
 ):
     """Figure 5 with j = 1, 2, 3: one row per order, one column per test (paper: two tests).
 
     The fits use the paper's setting (no x(0)/x'(0) constraints, reciprocity).
+    ``fits`` maps an order to a fit of these tests already made
+    (:class:`gqcar.identify.Identified`), which is drawn instead of fitting again.
     Without ``path`` the Figure is returned (e.g. to show it in a notebook).
     """
     from gqcar.identify import fit_step_tests
 
+    fits = {} if fits is None else fits
     corners = [c for c in corners if c in tests.excited]
     fig, axes = subplots(len(orders), len(corners))
     for r, j in enumerate(orders):
-        ident = fit_step_tests(tests, j, constraints=constraints)
+        ident = fits.get(j) or fit_step_tests(tests, j, constraints=constraints)
         for c, e in enumerate(corners):
             test = tests[e]
             tt = np.linspace(0.0, float(test.time_s[-1]), 600)
