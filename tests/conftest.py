@@ -11,6 +11,11 @@
   jaxlib's batched LAPACK calls cannot deadlock) is set here as well as by
   ``import expfit``, so that a test module that starts JAX before importing
   expfit still gets it.
+* One BLAS thread per worker (``OPENBLAS_NUM_THREADS`` and its MKL/OpenMP
+  siblings, unless set): two xdist workers on two cores with two BLAS threads
+  each oversubscribe the machine, and the small numpy/scipy factorisations of
+  the tests ran 10-18 times slower so (measured with the test_estimate.py file
+  and the plain-scipy side of benchmarks/bench_cold_fit.py, side by side).
 
 Under ``--dist loadscope`` the files that repeat the same fits of ``data/fox``
 (``test_cli_demo.py`` runs ``gqcar demo``; ``test_validation.py`` checks the
@@ -45,6 +50,8 @@ def _shared_cache_dir() -> str:
 
 
 os.environ.setdefault("EXPFIT_COMPILE_CACHE", _shared_cache_dir())
+for _blas in ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "OMP_NUM_THREADS"):
+    os.environ.setdefault(_blas, "1")
 if not os.environ.get("EXPFIT_KEEP_XLA_FLAGS"):
     os.environ.setdefault("PJRT_NPROC", "1")
 

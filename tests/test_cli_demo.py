@@ -29,7 +29,8 @@ README = ROOT / "README.md"
 
 # README "Body modes identified from the step tests": relative error of sigma / omega in %
 # per body mode; "0.00 %" is read as < 0.005 %.
-DOC_MODES_AUTO = {"roll": (0.18, 0.005), "heave": (0.12, 0.03), "pitch": (0.01, 0.005)}
+# README: the default fit of data/fox within 0.00018 % (sigma) and 0.00003 % (omega)
+DOC_MODES_AUTO = dict.fromkeys(("roll", "heave", "pitch"), (1.8e-4, 3e-5))
 DOC_MODES_J3_FREE = {"roll": (0.09, 0.07), "heave": (0.65, 0.01), "pitch": (0.04, 0.01)}
 
 
@@ -99,8 +100,10 @@ def test_demo_model_json(demo, reference):
     doc = json.loads((out / "MODEL.json").read_text())
     assert doc["format"] == "gqcar.ModalModel/2"
     sigma, omega = np.array(doc["sigma"]), np.array(doc["omega"])
-    # README: auto picks j = 5 on data/fox (body modes, frame torsion, one frame pair)
-    assert doc["n_pairs"] == 5 == sigma.size == omega.size
+    # README: auto picks j = 8 on data/fox: body modes, frame torsion, the 50-55 Hz frame
+    # modes aliased below pi/T, and a residual pair at omega ~ 0 (info.residual_pairs)
+    assert doc["n_pairs"] == 8 == sigma.size == omega.size
+    assert doc["info"]["residual_pairs"] == [0] and omega[0] < 1e-3 * np.pi / 0.02
     assert np.all(np.diff(omega) >= 0) and np.all(sigma > 0)
     _check_body_modes(sigma, omega, vehicle, DOC_MODES_AUTO)
     # the bundled tests are 1 kN steps

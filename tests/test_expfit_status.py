@@ -25,7 +25,10 @@ def test_solver_status_members_carry_messages_and_parse():
 def test_fit_status_and_flags_are_members():
     t, Y = synth(seed=12)
     f = expfit.fit(t, Y, 3)
-    assert f.status is SolverStatus.EXACT_FIT and f.solver["status"] == "EXACT_FIT"
+    # noise-free data: the Appendix B start is already at round-off (cost ~1e-26 on
+    # unit-RMS data), so the first step is below xtol; EXACT_FIT needs cost <= 1e-30 n
+    assert f.status is SolverStatus.XTOL and f.solver["status"] == "XTOL"
+    assert f.status.converged and f.solver["initial_cost"] < 1e-20
     assert f.flags == frozenset() and f.admissible
     noisy = Y + 0.01 * np.random.default_rng(0).normal(size=Y.shape)
     start = (np.array([2.0, 5.0, 3.5]), np.array([12.0, 16.0, 18.0]))

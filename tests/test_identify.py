@@ -83,10 +83,12 @@ def test_default_auto_within_one_percent(fox, fox_auto, ref_modes):
     c = fox_auto.constraints
     assert c["static_term"] and not c["zero_initial_velocity"] and c["reciprocity"]
     assert c["input"] == "measured" and fox_auto.input_models == dict.fromkeys(fox.excited, "step")
-    # the residual compliance: symmetric (reciprocity ties it like the residues)
+    # the residual compliance: symmetric (reciprocity ties it like the residues), and at
+    # round-off here: with the aliased frame modes as pairs every mode of the reference
+    # vehicle is in the model, and the reference has no feedthrough (ZERO_RTOL of H(0))
     D = fox_auto.model.static_compliance_m_per_N
-    assert fox_auto.model.has_static_compliance
     np.testing.assert_array_equal(D, D.T)
+    assert not fox_auto.model.has_static_compliance
 
 
 def test_default_auto_beats_era_on_noise_free_data(fox_auto, ref_modes):

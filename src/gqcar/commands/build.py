@@ -30,7 +30,7 @@ from pathlib import Path
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
 from gqcar.io.car_toml import REDUCTION_METHODS
-from gqcar.io.model_json import read_model, read_model_with_covariance
+from gqcar.io.model_json import read_model, read_model_document, read_model_with_covariance
 
 __all__ = [
     "METHODS",
@@ -156,7 +156,7 @@ def fit_context(path, doc: dict | None = None):
     import math
 
     if doc is None:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
+        doc = read_model_document(path)
     tests = doc.get("tests")
     rows = doc.get("order_selection") or []
     rows = [r for r in rows if isinstance(r, dict)] if isinstance(rows, list) else []
@@ -187,8 +187,9 @@ def run(args) -> int:
 
     car = read_car(args.car)  # first: it never needs the numerical code
     order, wheel, method = settings(args, car)
-    model, covariance = read_model_with_covariance(args.model)
-    sampling, order_rows = fit_context(args.model)
+    doc = read_model_document(args.model)  # read once: the model and the fit's context
+    model, covariance = read_model_with_covariance(args.model, doc)
+    sampling, order_rows = fit_context(args.model, doc)
     other = None
     if args.compare is not None:
         other = read_model(args.compare)

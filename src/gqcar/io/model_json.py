@@ -40,6 +40,8 @@ __all__ = [
     "STATIC_RATIO_RANGE",
     "check_static_compliance",
     "read_model",
+    "read_model_document",
+    "read_model_with_covariance",
     "static_compliance_m_per_N",
 ]
 
@@ -105,18 +107,28 @@ def read_model(path: str | os.PathLike):
     return _model_from_doc(str(path), _read_doc(path))
 
 
-def read_model_with_covariance(path: str | os.PathLike):
+def read_model_document(path: str | os.PathLike) -> dict:
+    """The checked JSON object of a MODEL.json, for callers that read more of it than the model.
+
+    Raises:
+        InputError: an unreadable file, not UTF-8, not a JSON object (one line naming it).
+    """
+    return _read_doc(path)
+
+
+def read_model_with_covariance(path: str | os.PathLike, doc: dict | None = None):
     """``(ModalModel, ModelCovariance | None)``: the model and the fit's parameter covariance.
 
     The covariance (key ``covariance``, written by ``gqcar fit``) is what
     ``gqcar build`` propagates to the standard errors of G; a MODEL.json without
-    it (older files, hand-made models) gives None.
+    it (older files, hand-made models) gives None.  ``doc``: the file's
+    :func:`read_model_document`, when the caller has it already.
 
     Raises:
         InputError: any problem with the file, one line naming it and the key.
     """
     name = str(path)
-    doc = _read_doc(path)
+    doc = _read_doc(path) if doc is None else doc
     model = _model_from_doc(name, doc)
     if doc.get("covariance") is None:
         return model, None
