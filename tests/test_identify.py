@@ -89,6 +89,9 @@ def test_default_auto_within_one_percent(fox, fox_auto, ref_modes):
     D = fox_auto.model.static_compliance_m_per_N
     np.testing.assert_array_equal(D, D.T)
     assert not fox_auto.model.has_static_compliance
+    # the residual pair at omega ~ 0 (info) is named in the report's notes
+    assert fox_auto.model.info["residual_pairs"] == [0]
+    assert any(n.startswith("pair(s) 1 (numbered by omega): residual") for n in fox_auto.notes)
 
 
 def test_default_auto_beats_era_on_noise_free_data(fox_auto, ref_modes):

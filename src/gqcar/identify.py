@@ -772,6 +772,14 @@ def fit_step_tests(
             "still contribute to x(0) and x'(0), so the constraint biases the kept pairs; "
             "keep the residual compliance (static term) and x'(0) free, or use more pairs"
         )
+    resid = np.flatnonzero(residual_pairs(result))
+    if resid.size:
+        which = ", ".join(str(int(k) + 1) for k in resid)
+        notes.append(
+            f"pair(s) {which} (numbered by omega): residual pair(s), the sampled trace of modes "
+            "above the band (omega at 0 or pi/T, or a decay faster than the sampling); kept "
+            "in H, not modes of the band: the bound warnings about them are expected"
+        )
     if input == "measured" and not any_measured:
         notes.append("every force is an ideal step (constant within its noise): fitted as steps")
     cons = {
