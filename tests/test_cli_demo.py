@@ -116,6 +116,11 @@ def test_demo_result_json_against_reference_vehicle(demo, reference):
     vehicle, car = reference
     res = json.loads((out / "RESULT.json").read_text())
     assert res["wheel"] == "FL"
+    # built like `gqcar build` of the MODEL.json: with the fit's covariance.  Noise-free
+    # data fit to round-off, so the standard errors are tiny against the values
+    u = res["uncertainty"]
+    assert u is not None and 0.0 < u["dc_gain_std"] < 1e-6 * res["dc_gain"]
+    assert len(u["G_abs_std"]) == len(u["freq_hz"]) == len(u["G_abs"])
     dc_exact = float(np.real(vehicle.ground_to_body(np.array([0.0]), car)[0, 0, 0]))
     hop_exact = vehicle.wheel_hop_hz(car, "FL")
     # DC gain documented as 0.000 % (full order and MatchDC reduction): < 5e-6, twice 1e-5

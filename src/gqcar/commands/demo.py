@@ -165,7 +165,25 @@ def run(args) -> int:
     print(j3.report())
 
     print("\n== 2. chain H -> Hn -> G and reduction (sections 6-8, Appendix C) ==")
-    res = build(rec.model, car, order=6, wheel="FL")
+    # Built as `gqcar build` builds the MODEL.json written below: the model, the fit's
+    # covariance (standard errors of G) and its sampling (the supported range), all
+    # read back from the document itself.
+    from gqcar.build import Sampling
+    from gqcar.commands.build import fit_context
+    from gqcar.io.model_json import read_model_with_covariance
+
+    model_doc = rec.to_model_json()
+    model, covariance = read_model_with_covariance("MODEL.json", model_doc)
+    sampling, order_rows = fit_context("MODEL.json", model_doc)
+    res = build(
+        model,
+        car,
+        order=6,
+        wheel="FL",
+        covariance=covariance,
+        sampling=None if sampling is None else Sampling(*sampling),
+        order_selection=order_rows,
+    )
     print(res.summary())
 
     print("\n== 3. errors against the reference vehicle's exact G_11 ==")
@@ -289,7 +307,6 @@ def run(args) -> int:
             )
         print("\nfigures: " + ", ".join(figures))
 
-    model_doc = rec.to_model_json()
     result = res.to_result_json()
     result["validation"] = cmp.to_dict()
     result["validation"]["reduced_order_8"] = red8.to_dict()
