@@ -46,7 +46,11 @@ import numpy as np  # noqa: E402
 HERE = Path(__file__).resolve().parent
 
 
-def fitted_model(path: str | None, n_pairs, constraints: bool):
+def fitted_model(path: str | None, n_pairs, constraints: bool, relative_degree_two=False):
+    """The model of the routes.  ``relative_degree_two``: x(0) = x'(0) = 0 (D = 0 and
+    sum Re r = 0), so that the body's velocity output has no feedthrough: with one,
+    the damper loop is algebraic, which ``control.interconnect`` refuses and our chain
+    solves."""
     from gqcar.commands.demo import find_data, step_test_files
     from gqcar.identify import fit_step_tests
     from gqcar.io.steptest_csv import read_step_tests
@@ -57,6 +61,9 @@ def fitted_model(path: str | None, n_pairs, constraints: bool):
         return ModalModel.from_dict(json.loads(Path(path).read_text()))
     d = find_data("fox")
     tests = read_step_tests(step_test_files(d)) if d else fox_like().step_tests()
+    if relative_degree_two:
+        kw = {"zero_initial_displacement": True, "zero_initial_velocity": True}
+        return fit_step_tests(tests, n_pairs, **kw).model
     return fit_step_tests(tests, n_pairs, constraints=constraints).model
 
 
@@ -296,7 +303,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-symbolic", action="store_true")
     args = ap.parse_args(argv)
 
-    model = fitted_model(args.model, "auto", True)
+    model = fitted_model(args.model, "auto", True, relative_degree_two=True)
     cars = variants(args.variants)
     t_ours, r_ours = _timeit(route_gqcar(model), cars)
     t_jit, r_jit = _timeit(route_gqcar_jit(model), cars)
