@@ -39,6 +39,7 @@ import numpy as np
 
 from expfit._numerics import numerics
 from gqcar.corners import CORNERS
+from gqcar.errors import InputError
 
 FORMAT = "gqcar.ModalModel/2"
 FORMAT_V1 = "gqcar.ModalModel/1"
@@ -301,7 +302,7 @@ class ModalModel:
         """Inverse of :meth:`to_dict`, also reading ``gqcar.ModalModel/1``.
 
         Raises:
-            ValueError: one line naming ``source``, the key and the problem.
+            InputError: (a ``ValueError``) one line naming ``source``, the key and the problem.
         """
         try:
             fmt = d.get("format")
@@ -361,10 +362,10 @@ class ModalModel:
                     D[i, k] = float(v)
             return cls(sigma, omega, res, D, info)
         except KeyError as err:
-            raise ValueError(f"{source}: missing key {err.args[0]!r}") from None
+            raise InputError(f"{source}: missing key {err.args[0]!r}") from None
         except (TypeError, ValueError, AttributeError) as err:
-            msg = str(err)
-            raise ValueError(msg if msg.startswith(source) else f"{source}: {msg}") from None
+            # the checks above name the key, never the file: it is added here, once
+            raise InputError(f"{source}: {' '.join(str(err).split())}") from None
 
 
 # ---------------------------------------------------------------------- helpers

@@ -79,6 +79,7 @@ import scipy.linalg
 
 from expfit._numerics import in_numerics
 from gqcar.corners import CORNERS, corner_index
+from gqcar.errors import InputError
 from gqcar.params import CarParameters
 
 __all__ = [
@@ -444,23 +445,27 @@ class ModelCovariance:
 
     @classmethod
     def from_dict(cls, d: dict, model, source: str = "MODEL.json") -> ModelCovariance:
-        """Inverse of :meth:`to_dict` for ``model``; ``ValueError`` naming ``source`` and key."""
+        """Inverse of :meth:`to_dict` for ``model``.
+
+        Raises:
+            InputError: (a ``ValueError``) one line naming ``source`` and the key.
+        """
         sigma, omega, r, D = modal_arrays(model)
         j = sigma.size
         n = ModelLayout(j).size
         if d.get("layout") != COVARIANCE_FORMAT:
-            raise ValueError(
+            raise InputError(
                 f"{source}: covariance.layout is {d.get('layout')!r}, "
                 f"expected {COVARIANCE_FORMAT!r}"
             )
         try:
             axes = np.asarray(d["axes"], float)
         except (KeyError, TypeError, ValueError):
-            raise ValueError(
+            raise InputError(
                 f"{source}: covariance.axes must be a list of {n} number rows"
             ) from None
         if axes.ndim != 2 or axes.shape[0] != n or not np.all(np.isfinite(axes)):
-            raise ValueError(
+            raise InputError(
                 f"{source}: covariance.axes must be {n} rows of finite numbers for {j} pairs, "
                 f"got shape {axes.shape}"
             )
@@ -664,15 +669,7 @@ def model_covariance(
 # ------------------------------------------------------------ chain in jnp
 def _car_arrays(car: CarParameters) -> tuple[np.ndarray, ...]:
     """(k_old, c_old, k_new, c_new, m_u, k_t, c_t), (4,) each, SI."""
-    return (
-        car.test.stiffness_N_per_m.per_corner(),
-        car.test.damping_Ns_per_m.per_corner(),
-        car.suspension.stiffness_N_per_m.per_corner(),
-        car.suspension.damping_Ns_per_m.per_corner(),
-        car.unsprung.mass_kg.per_corner(),
-        car.unsprung.tyre_stiffness_N_per_m.per_corner(),
-        car.unsprung.tyre_damping_Ns_per_m.per_corner(),
-    )
+    return tuple(car.corner_arrays())
 
 
 def receptance_jnp(theta, n_pairs: int, s):

@@ -140,8 +140,6 @@ def read_model_with_covariance(path: str | os.PathLike, doc: dict | None = None)
         raise
     except (ValueError, TypeError, KeyError, IndexError, AttributeError) as e:
         msg = " ".join(str(e).split()) or type(e).__name__
-        if msg.startswith(name):
-            raise InputError(msg) from None
         raise _fail(name, f"covariance: {msg}") from None
 
 
@@ -211,7 +209,7 @@ def _model_from_doc(name: str, doc: dict):
         raise
     except (ValueError, TypeError, KeyError, IndexError, AttributeError, RecursionError) as e:
         msg = " ".join(str(e).split()) or type(e).__name__
-        raise _fail(name, msg) if not msg.startswith(name) else InputError(msg) from None
+        raise _fail(name, msg) from None
 
 
 def static_compliance_m_per_N(model) -> np.ndarray:
