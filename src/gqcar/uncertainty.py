@@ -683,20 +683,13 @@ def receptance_jnp(theta, n_pairs: int, s):
 
 
 def chain_jnp(theta, n_pairs: int, car_arrays, s):
-    """G(s) (eq. 25) pointwise, (n, 4, 4) [k, body point, ground input], jnp (eq. 16-25)."""
-    ko, co, kn, cn, mu, kt, ct = (jnp.asarray(a) for a in car_arrays)
-    H = receptance_jnp(theta, n_pairs, s)
-    do = ko[None, :] + co[None, :] * s[:, None]
-    dn = kn[None, :] + cn[None, :] * s[:, None]
-    dt = kt[None, :] + ct[None, :] * s[:, None]
-    eye = jnp.eye(4)
-    Hf = jnp.linalg.solve(eye + H * (dn - do)[:, None, :], H)  # eq. 16
-    Hn = Hf * dn[:, None, :]  # eq. 18
-    cw = mu[None, :] * s[:, None] ** 2 + dn + dt  # eq. 21
-    a = dn / cw  # eq. 23
-    b = -dt / cw
-    rhs = jnp.broadcast_to(eye, Hn.shape) * b[:, None, :]
-    return Hn @ jnp.linalg.solve(a[:, :, None] * Hn - eye, rhs)  # eq. 25
+    """G(s) (eq. 25) pointwise, (n, 4, 4) [k, body point, ground input], jnp (eq. 16-25):
+    :func:`gqcar.chain.chain_from_receptance` on :func:`receptance_jnp`."""
+    from gqcar.chain import chain_from_receptance
+    from gqcar.params import CornerParameters
+
+    p = CornerParameters(*(jnp.asarray(a) for a in car_arrays))
+    return chain_from_receptance(receptance_jnp(theta, n_pairs, s), p, s).G
 
 
 def body_matrices_jnp(theta, n_pairs: int, static: bool = False):
