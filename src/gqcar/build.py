@@ -86,7 +86,6 @@ __all__ = [
     "frequency_domain_g_ii",
     "residualize_maxwell_artefacts",
     "poly_text",
-    "wheel_hop_mode_near",
 ]
 
 
@@ -113,11 +112,6 @@ def residualize_maxwell_artefacts(
         return G, ()
     poles = tuple(float(p.real) for p in np.sort_complex(p_all[artefact]))
     return residualize(G, artefact), poles
-
-
-def wheel_hop_mode_near(modes: list[Mode], estimate_hz: float) -> Mode:
-    """The wheel-hop pair nearest the eq. (27) estimate (:func:`gqcar.lti.modes.wheel_hop_mode`)."""
-    return wheel_hop_mode(modes, estimate_hz)
 
 
 ARTEFACT_POLE_FACTOR = 100.0
@@ -258,7 +252,8 @@ class BuildResult:
         num, den: its transfer function, descending powers of s, den monic.
         modes: complex pole pairs of G_red (natural frequency Hz, damping ratio).
         real_poles: real poles of G_red (rad/s).
-        wheel_hop_hz: natural frequency of the hop pair of G_red (:func:`wheel_hop_mode_near`).
+        wheel_hop_hz: natural frequency of the hop pair of G_red
+            (:func:`gqcar.lti.modes.wheel_hop_mode`).
         wheel_hop_eq27_hz: eq. (27) for this corner.
         quarter_car: the classic 2-DOF quarter car of this corner (Appendix D).
 
@@ -654,7 +649,7 @@ def build(
     real = real_poles(poles)
     qc = QuarterCar.from_car(car, wheel)
     eq27 = qc.wheel_hop_eq27_hz()
-    hop = wheel_hop_mode_near(modes, eq27)
+    hop = wheel_hop_mode(modes, eq27)
     unc = (
         None
         if covariance is None

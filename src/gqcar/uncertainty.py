@@ -1046,7 +1046,8 @@ def propagate(
     Returns:
         :class:`Uncertainty`.
     """
-    from gqcar.build import HOP_BAND_HZ, wheel_hop_mode_near
+    from gqcar.build import HOP_BAND_HZ
+    from gqcar.lti.modes import wheel_hop_mode
     from gqcar.quarter_car import QuarterCar, modes_of
 
     i = corner_index(wheel)
@@ -1088,7 +1089,7 @@ def propagate(
         A = np.asarray(_g_jit(th, j, ca, static)[0])
         lam, vl, vr = scipy.linalg.eig(A, left=True, right=True)
         modes = [m for m in modes_of(lam) if HOP_BAND_HZ[0] <= m.frequency_hz <= HOP_BAND_HZ[1]]
-        hop = wheel_hop_mode_near(modes, eq27)
+        hop = wheel_hop_mode(modes, eq27)
         k = int(np.argmin(np.abs(lam - hop.pole)))
         x, y = vr[:, k], vl[:, k]
         yx = np.vdot(y, x)
@@ -1148,13 +1149,13 @@ def reduced_model(theta, n_pairs, car, i, order, method, proper):
 
 
 def _reduced_fd(theta0, L, j, car, i, f, order, method, proper, eq27):
-    from gqcar.build import wheel_hop_mode_near
+    from gqcar.lti.modes import wheel_hop_mode
     from gqcar.quarter_car import modes_of
 
     s = 2j * np.pi * f
     nominal = reduced_model(theta0, j, car, i, order, method, proper)
     modes0 = modes_of(nominal.poles())
-    hop0 = wheel_hop_mode_near(modes0, eq27)
+    hop0 = wheel_hop_mode(modes0, eq27)
     p0 = np.array([m.pole for m in modes0])
     g0 = nominal.frequency_response(s)[:, 0, 0]
     h = FD_STEP_SD
