@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from expfit._numerics import numerics
+from expfit.basis import foh_response
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
 
@@ -394,39 +395,7 @@ def _phi1(z: np.ndarray) -> np.ndarray:
     return np.where(small, series, em1 / zl)
 
 
-@jax.jit
-def _foh(tau, u, poles):
-    """(n, j) responses of 1/(s - p) to the first-order hold of ``u``, g(0) = 0.
-
-    One step of length h: ``g+ = e^{ph} g + h (phi1 - phi2) u0 + h phi2 u1``
-    with ``phi1 = (e^z - 1)/z``, ``phi2 = (e^z - 1 - z)/z^2``, ``z = p h``
-    (variation of constants for u linear over the step), composed by an
-    associative scan of the affine maps.
-    """
-    h = jnp.diff(tau)[:, None]
-    z = h * poles[None, :]
-    small = jnp.abs(z) < 0.5
-    zl = jnp.where(small, 1.0, z)
-    x, y = jnp.real(zl), jnp.imag(zl)
-    em1 = jnp.expm1(x) * jnp.cos(y) - 2.0 * jnp.sin(0.5 * y) ** 2 + 1j * jnp.exp(x) * jnp.sin(y)
-    p1s = jnp.zeros_like(z)
-    p2s = jnp.zeros_like(z)
-    zs = jnp.where(small, z, 0.0)
-    fact = [1.0]
-    for k in range(1, 20):
-        fact.append(fact[-1] * k)
-    for k in range(16, -1, -1):  # Horner: phi1 = sum z^k/(k+1)!, phi2 = sum z^k/(k+2)!
-        p1s = p1s * zs + 1.0 / fact[k + 1]
-        p2s = p2s * zs + 1.0 / fact[k + 2]
-    phi1 = jnp.where(small, p1s, em1 / zl)
-    phi2 = jnp.where(small, p2s, (em1 - zl) / (zl * zl))
-    E = jnp.exp(z)
-    b = h * (phi1 - phi2) * u[:-1, None] + h * phi2 * u[1:, None]
-
-    def combine(first, second):
-        e1, b1 = first
-        e2, b2 = second
-        return e2 * e1, e2 * b1 + b2
-
-    _, g = jax.lax.associative_scan(combine, (E, b), axis=0)
-    return jnp.concatenate([jnp.zeros((1, poles.shape[0]), g.dtype), g], axis=0)
+_foh = jax.jit(foh_response)
+"""(n, j) responses of 1/(s - p) to the first-order hold of ``u``, g(0) = 0: the
+basis of the force-driven fit (:func:`expfit.basis.foh_response`), so that a
+model's response to a recorded force is the fit's own model."""
