@@ -279,13 +279,8 @@ def joint_covariance_traced(
         Es.append(A[sl] - jnp.einsum("np,mpk->mnk", basis[b], W[group[sl]]))
         start += size
     J = jnp.concatenate(Es, axis=0).reshape(-1, P)
-    colnorm = jnp.linalg.norm(J, axis=0)
-    colnorm = jnp.where(colnorm > 0, colnorm, 1.0)
-    _, S, Vt = jnp.linalg.svd(J / colnorm, full_matrices=False)
-    keep = S > RANK_RTOL * S[:1]
-    inv2 = jnp.where(keep, 1.0 / jnp.where(keep, S, 1.0) ** 2, 0.0)
-    cov_nn = s2 * ((Vt.T * inv2[None, :]) @ Vt) / jnp.outer(colnorm, colnorm)
-    deficient = jnp.any(~keep) | jnp.any(~keep_u)
+    cov_nn, deficient = _nonlinear_covariance(J, s2)
+    deficient = deficient | jnp.any(~keep_u)
     if not full:
         return cov_nn, None, deficient
 
@@ -340,16 +335,25 @@ def joint_covariance_factored_traced(
 
     C = jnp.concatenate([-W[group], pair[group]], axis=1)  # (m, p' + 2j, 2j)
     J = (jnp.stack(RMs)[block] @ C).reshape(-1, P)  # R_b has min(n, p' + 2j) rows
+    cov_nn, deficient = _nonlinear_covariance(J, s2)
+    deficient = deficient | jnp.any(~keep_u)
+    if not full:
+        return cov_nn, None, deficient
+    return cov_nn, _full_covariance_traced(cov_nn, W, Kinv, group, s2, linear_map), deficient
+
+
+def _nonlinear_covariance(J, s2):
+    """``s2 (J^T J)^+`` from the SVD of the column-scaled J, and whether J is rank-deficient
+    (singular values below :data:`RANK_RTOL` of the largest get no variance)."""
+    import jax.numpy as jnp
+
     colnorm = jnp.linalg.norm(J, axis=0)
     colnorm = jnp.where(colnorm > 0, colnorm, 1.0)
     _, S, Vt = jnp.linalg.svd(J / colnorm, full_matrices=False)
     keep = S > RANK_RTOL * S[:1]
     inv2 = jnp.where(keep, 1.0 / jnp.where(keep, S, 1.0) ** 2, 0.0)
     cov_nn = s2 * ((Vt.T * inv2[None, :]) @ Vt) / jnp.outer(colnorm, colnorm)
-    deficient = jnp.any(~keep) | jnp.any(~keep_u)
-    if not full:
-        return cov_nn, None, deficient
-    return cov_nn, _full_covariance_traced(cov_nn, W, Kinv, group, s2, linear_map), deficient
+    return cov_nn, jnp.any(~keep)
 
 
 def _full_covariance_traced(cov_nn, W, Kinv, group, s2, linear_map):
