@@ -8,7 +8,7 @@ alternate repetition by repetition).  Issue 14's targets are ratios:
   time with a warm persistent compilation cache (``$XDG_CACHE_HOME`` pointing
   at a directory an earlier run of the same shapes filled) and at most 6x
   with an empty one (a fresh temporary ``$XDG_CACHE_HOME``; see
-  ``expfit._numerics``);
+  :func:`expfit.numerics`);
 * ``--pairs auto`` at most 2x ``--pairs 3`` (same cache state);
 * ``gqcar --help``, every subcommand's ``--help`` and a bad-input error at
   most 1 s each, without importing JAX (checked in a child that runs

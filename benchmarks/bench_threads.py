@@ -8,7 +8,7 @@ of them alike.
 
 Tables:
 
-1. threads -- ``PJRT_NPROC=1`` (expfit's default, see ``expfit._numerics``)
+1. threads -- ``PJRT_NPROC=1`` (expfit's default, see :func:`expfit.numerics`)
    against one XLA worker per usable core, with the compilation cache off:
    cold ``gqcar fit`` on four tests of different time steps (``--pairs 4``),
    on ``data/fox-rig`` (``--pairs 3`` and ``auto``), and, in one process

@@ -134,7 +134,7 @@ def test_settled_force_line_removes_load_cell_noise(ref):
     load cell's sigma (the linear sag is exactly a line; the ringing is gone by then)."""
     import dataclasses
 
-    from gqcar.identify import _input_history
+    from gqcar.steptests import fit_input_history
 
     rec = RECORDINGS[0]  # 100 Hz: the fewest settled samples of the three
     noisy = rec.tests(ref)["FL"]
@@ -144,11 +144,11 @@ def test_settled_force_line_removes_load_cell_noise(ref):
     n = int(np.sum(k))
 
     def rms(kind):
-        return float(np.sqrt(np.mean((_input_history(noisy, kind) - clean.force_N)[k] ** 2)))
+        return float(np.sqrt(np.mean((fit_input_history(noisy, kind) - clean.force_N)[k] ** 2)))
 
     assert rms("samples") == pytest.approx(sigma, rel=4 / np.sqrt(2 * n))  # 4 SE of a std
     assert rms("trend") < 2 * sigma * np.sqrt(2 / n)
-    np.testing.assert_array_equal(_input_history(noisy, "trend")[~k], noisy.force_N[~k])
+    np.testing.assert_array_equal(fit_input_history(noisy, "trend")[~k], noisy.force_N[~k])
 
 
 # --------------------------------------------------------------------------- the fit

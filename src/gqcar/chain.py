@@ -78,7 +78,7 @@ with a static compliance, exactly at ``c_new == c_old`` on a corner the
 realisation changes structure and the derivative w.r.t. that damping misses
 the Maxwell term; use :func:`chain_frequency_response`-style pointwise
 formulas there).  Call ``jax.grad`` on them inside ``with
-expfit._numerics.numerics():`` (float64, CPU); the numpy-facing wrappers do this
+expfit.numerics():`` (float64, CPU); the numpy-facing wrappers do this
 themselves.
 """
 
@@ -91,7 +91,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from expfit._numerics import in_numerics
+from expfit import in_numerics
 from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters, CornerParameters, Suspension, Unsprung

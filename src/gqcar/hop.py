@@ -45,7 +45,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from expfit._numerics import numerics
+from expfit import numerics
 from gqcar.chain import BodyMatrices, body_state_space, chain_matrices
 from gqcar.corners import corner_index
 from gqcar.lti.modes import HOP_BAND_HZ, Mode

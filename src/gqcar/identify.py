@@ -78,7 +78,7 @@ from expfit.status import FitFlag
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
 from gqcar.modal import ModalModel
-from gqcar.steptests import INPUT_MODELS, StepTests
+from gqcar.steptests import INPUT_MODELS, SETTLED_FORCE_MODELS, StepTests, fit_input_history
 
 __all__ = [
     "DEFAULT_ZERO_INITIAL_VELOCITY",
@@ -92,7 +92,6 @@ __all__ = [
     "select_order",
 ]
 
-SETTLED_FORCE_MODELS = ("trend", "samples")
 """``settled_force=`` of :func:`fit_step_tests` (a measured input's settled part)."""
 
 DEFAULT_ZERO_INITIAL_VELOCITY = False
@@ -549,32 +548,6 @@ def select_order(fit_order, blocks, max_pairs: int) -> FitResult:
     )
 
 
-def _input_history(test, settled_force: str) -> np.ndarray:
-    """The force history fed to the fit (N): the samples, or with the settled part's line.
-
-    The load cell's noise is measurement noise: the car is driven by the actuator's
-    smooth force.  Fed sample by sample into the regressor, that noise is filtered by
-    every pole into a coloured error at the body-mode frequencies (errors in the
-    variables), which white-noise least squares reads as signal.  After the rise
-    the reader has already modelled the force as a straight line within its noise
-    (:mod:`gqcar.steptests`, the settled part, under 1 % of ringing left); with
-    ``"trend"`` that line replaces the samples there, so the noise enters only
-    through its two coefficients, averaged over the settled samples.
-    """
-    f = np.asarray(test.force_N, float).copy()
-    if settled_force == "samples":
-        return f
-    t = np.asarray(test.time_s, float) - float(test.time_s[0])
-    k = int(np.searchsorted(t, test.force_stats.settled_from_s - 1e-9 * test.dt_s))
-    if t.size - k < 3:
-        return f
-    tm = float(np.mean(t[k:]))
-    A = np.column_stack([np.ones(t.size - k), t[k:] - tm])
-    coef, *_ = np.linalg.lstsq(A, f[k:], rcond=None)
-    f[k:] = A @ coef
-    return f
-
-
 def _full_from_half(rows: dict[str, np.ndarray]) -> np.ndarray:
     """The 4x4 [excited, point, ...] array from the FL and RL rows (section 9).
 
@@ -694,7 +667,7 @@ def fit_step_tests(
         y_blocks.append(np.concatenate([np.asarray(g.receptance_m_per_N, float) for g in group]))
         if len(key) == 3:  # measured: the force per newton of nominal step
             g = group[0]
-            u_blocks.append(_input_history(g, settled_force) / g.step_force_N)
+            u_blocks.append(fit_input_history(g, settled_force) / g.step_force_N)
         else:
             u_blocks.append(np.ones_like(t_blocks[-1]))
         for g in group:

@@ -37,7 +37,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from expfit._numerics import numerics
+from expfit import numerics
 from expfit.basis import foh_response
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError

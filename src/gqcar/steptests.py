@@ -70,18 +70,23 @@ from gqcar.errors import InputNote
 
 __all__ = [
     "INPUT_MODELS",
+    "SETTLED_FORCE_MODELS",
     "ForceDefect",
     "ForceProblem",
     "ForceStats",
     "StepTest",
     "StepTests",
     "analyse_force",
+    "fit_input_history",
     "force_noise_N",
 ]
 
 INPUT_MODELS = ("measured", "step")
 """How a fit models each test's force (``gqcar.identify.fit_step_tests(input=...)``,
 ``gqcar fit --input``): the recorded force history, or an ideal step of the nominal force."""
+
+SETTLED_FORCE_MODELS = ("trend", "samples")
+"""How a measured input models the settled part of the force (:func:`fit_input_history`)."""
 
 Z_NOISE = 6.0
 MIN_STEP_TO_NOISE = 10.0
@@ -568,3 +573,29 @@ class StepTests:
 
     def __len__(self) -> int:
         return len(self.tests)
+
+
+def fit_input_history(test: StepTest, settled_force: str = "trend") -> np.ndarray:
+    """The force history fed to the fit (N): the samples, or with the settled part's line.
+
+    The load cell's noise is measurement noise: the car is driven by the actuator's
+    smooth force.  Fed sample by sample into the regressor, that noise is filtered by
+    every pole into a coloured error at the body-mode frequencies (errors in the
+    variables), which white-noise least squares reads as signal.  After the rise
+    the reader has already modelled the force as a straight line within its noise
+    (:mod:`gqcar.steptests`, the settled part, under 1 % of ringing left); with
+    ``"trend"`` that line replaces the samples there, so the noise enters only
+    through its two coefficients, averaged over the settled samples.
+    """
+    f = np.asarray(test.force_N, float).copy()
+    if settled_force == "samples":
+        return f
+    t = np.asarray(test.time_s, float) - float(test.time_s[0])
+    k = int(np.searchsorted(t, test.force_stats.settled_from_s - 1e-9 * test.dt_s))
+    if t.size - k < 3:
+        return f
+    tm = float(np.mean(t[k:]))
+    A = np.column_stack([np.ones(t.size - k), t[k:] - tm])
+    coef, *_ = np.linalg.lstsq(A, f[k:], rcond=None)
+    f[k:] = A @ coef
+    return f

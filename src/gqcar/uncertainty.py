@@ -77,7 +77,7 @@ import jax.numpy as jnp
 import numpy as np
 import scipy.linalg
 
-from expfit._numerics import in_numerics
+from expfit import in_numerics
 from gqcar.corners import CORNERS, corner_index
 from gqcar.errors import InputError
 from gqcar.params import CarParameters

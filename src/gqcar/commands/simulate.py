@@ -36,7 +36,8 @@ softened until its torsion mode sits at 12 Hz, next to the wheel hop
 (:func:`gqcar.reference.soft_frame_like`)."""
 
 
-def _vehicle(name: str):
+def reference_vehicle(name: str):
+    """The reference vehicle named by ``--vehicle`` (``fox`` or ``fox-soft-frame``)."""
     from gqcar.reference import fox_like, soft_frame_like
 
     if name == "fox":
@@ -135,7 +136,7 @@ def run(args) -> int:
     )
     offsets = None if args.offsets is None else _floats(args.offsets, "--offsets", 4)
     corners = _corners(args.corners)
-    vehicle = _vehicle(args.vehicle)
+    vehicle = reference_vehicle(args.vehicle)
     tests = vehicle.step_tests(
         dt_s=args.dt,
         duration_s=args.duration,

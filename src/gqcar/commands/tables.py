@@ -31,11 +31,11 @@ def run(args) -> int:
     import numpy as np
 
     import expfit
-    from gqcar.commands.simulate import _vehicle
+    from gqcar.commands.simulate import reference_vehicle
     from gqcar.identify import fit_step_tests
     from gqcar.reference import format_modes
 
-    vehicle = _vehicle(args.vehicle)
+    vehicle = reference_vehicle(args.vehicle)
     if args.data is None:
         tests = vehicle.step_tests(0.02, 1.5, 1000.0)
         where = f"reference:{args.vehicle} simulated, T = 0.02 s, 1.5 s, 1 kN"

@@ -46,7 +46,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from expfit._numerics import numerics
+from expfit import numerics
 from gqcar.corners import CORNERS
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters, CornerParameters, Geometry

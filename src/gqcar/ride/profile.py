@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.fft
 
-from expfit._numerics import numerics
+from expfit import numerics
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters, Geometry
 from gqcar.receptance import receptance_frequency_response

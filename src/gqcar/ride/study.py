@@ -241,7 +241,7 @@ def ride_objective(
     to a constrained solver.  Returns ``(J, dJ)``, both jitted; call them inside
     ``expfit.numerics()``.
     """
-    from expfit._numerics import numerics
+    from expfit import numerics
 
     comfort, road_holding = ride_terms(model, car, speeds_mps, road, n_points=n_points)
     with numerics():
