@@ -37,12 +37,15 @@ random coefficient rows (seeded) scaled to ~1e-5 m/N, plus white noise of
    ratio.  ``--skip-largest`` skips the largest case.
 
 3. **Batched refit throughput**: ``expfit.refit_batch(previous, t, Ys)`` with
-   Ys (D, 16, 76), D = 10 and 100 (each dataset: poles moved by 1 % at random,
+   Ys (D, 16, 76), D = 10, 100 and 1000 (each dataset: poles moved by 1 % at random,
    fresh coefficients and noise); datasets per second of the second call (the
-   first compiles).  Each D runs in a subprocess with a timeout, because D = 100
-   has been seen to hang; on a timeout it is retried in chunks of 25.
+   first compiles), per wall and per CPU second.  Each D runs in a subprocess
+   with a timeout, because D = 100 has been seen to hang; on a timeout it is
+   retried in chunks of 25.
 
-Usage: ``python benchmarks/bench_expfit.py [--quick] [--skip-largest] [--skip-refit]``.
+Usage: ``python benchmarks/bench_expfit.py [--quick] [--skip-largest] [--skip-refit]``;
+``--only PART`` (paper, scaling, refit) with ``--cases MxNxJ,...`` or
+``--datasets D,...`` reruns a part and updates its entries in the results file.
 Prints markdown tables and writes ``benchmarks/results_expfit.json``.
 """
 
@@ -337,8 +340,13 @@ def scaling_case(m: int, n: int, j: int, repeats: int, jacobian: str, seed: int 
 # 3. batched refit (one D per subprocess)
 
 
-def refit_case(D: int, chunk: int | None, seed: int = 2) -> dict:
+def refit_case(D: int, chunk: int | None, lanes: int | None = None, seed: int = 2) -> dict:
+    import importlib
+
     import expfit
+
+    if lanes:  # the width of refit_batch's vmapped groups (a comparison of settings)
+        importlib.import_module("expfit.refit").LM_LANES = lanes
 
     rng = np.random.default_rng(seed)
     t = grid(N_PAPER)
@@ -371,16 +379,21 @@ def refit_case(D: int, chunk: int | None, seed: int = 2) -> dict:
     t0 = time.perf_counter()
     run()
     first_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     steps, conv = run()
-    second_s = time.perf_counter() - t0
+    second_s, second_cpu_s = time.perf_counter() - t0, time.process_time() - c0
     return dict(
         datasets=D,
         chunk=size,
+        lanes=expfit_refit_lanes(),
         first_call_s=first_s,
         compile_s=first_s - second_s,
         call_s=second_s,
         datasets_per_s=D / second_s,
+        # CPU seconds of the process (one XLA thread): what a shared machine's load
+        # does not inflate, unlike the wall time
+        call_cpu_s=second_cpu_s,
+        datasets_per_cpu_s=D / second_cpu_s,
         steps_median=float(np.median(steps)),
         steps_max=int(np.max(steps)),
         converged=int(conv.sum()),
@@ -412,8 +425,8 @@ def worker(argv: list[str]) -> None:
         m, n, j, rep = map(int, rest[:4])
         out = scaling_case(m, n, j, rep, rest[4])
     elif kind == "refit":
-        D, chunk = map(int, rest)
-        out = refit_case(D, chunk or None)
+        D, chunk, *lanes = map(int, rest)
+        out = refit_case(D, chunk or None, *lanes)
     else:
         raise SystemExit(f"unknown worker {kind}")
     print(json.dumps(out))
@@ -423,15 +436,49 @@ def ms(x: float) -> str:
     return f"{1e3 * x:.3g}"
 
 
+PARTS = ("paper", "scaling", "refit")
+OLD_LM_LANES = 256
+"""refit_batch's group width before it was measured (compared in the refit part)."""
+
+
+def expfit_refit_lanes() -> int:
+    import importlib
+
+    return importlib.import_module("expfit.refit").LM_LANES
+
+
+def _merge_scaling(old: list, new: list) -> list:
+    """``old`` scaling rows with those of the cases in ``new`` replaced (others kept)."""
+
+    def key(row):
+        r = row.get("kaufman", row)
+        return (r.get("channels"), r.get("samples"), r.get("pairs"))
+
+    fresh = {key(r): r for r in new}
+    out = [fresh.pop(key(r), r) for r in old]
+    return out + list(fresh.values())
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     ap.add_argument("--skip-largest", action="store_true", help="skip 256 x 10000 x 10")
     ap.add_argument("--skip-refit", action="store_true", help="skip the batched refit part")
     ap.add_argument(
-        "--only-paper",
-        action="store_true",
-        help="run part 1 only and update its entry in an existing results file",
+        "--only",
+        choices=PARTS,
+        action="append",
+        help="run only this part (repeatable) and update its entries in an existing results file",
+    )
+    ap.add_argument("--only-paper", action="store_true", help="same as --only paper")
+    ap.add_argument(
+        "--cases",
+        help="scaling cases to run, e.g. 256x2000x10,256x10000x10 (their rows are replaced)",
+    )
+    ap.add_argument(
+        "--datasets",
+        default="10,100,1000",
+        help="batch sizes D of the refit part (comma-separated; default 10,100,1000)",
     )
     ap.add_argument("--worker", nargs="+", help=argparse.SUPPRESS)
     ap.add_argument("--out", default=str(HERE / "results_expfit.json"))
@@ -440,6 +487,10 @@ def main() -> None:
     if args.worker:
         worker(args.worker)
         return
+    parts = set(args.only or ()) | ({"paper"} if args.only_paper else set()) or set(PARTS)
+    cases_filter = None
+    if args.cases:
+        cases_filter = {tuple(int(v) for v in c.split("x")) for c in args.cases.split(",")}
 
     import jax
 
@@ -457,178 +508,198 @@ def main() -> None:
     del expfit
 
     # 1 -------------------------------------------------------------------
-    repeats = 20 if args.quick else 50
-    nm_repeats = 5 if args.quick else 20
-    p = paper_case(repeats, nm_repeats)
-    results["paper_case"] = p
-    print("## 16 channels x 76 samples, j = 3, from the Appendix B estimate\n")
-    print(
-        f"LM ({p['repeats']} fresh noise draws; compile {p['lm_compile_s']:.2f} s, first call "
-        f"{p['lm_first_call_s']:.2f} s; Appendix B estimate {ms(p['estimate_median_s'])} ms, "
-        f"not included; one jitted cost evaluation via scipy's call path "
-        f"{1e6 * p['cost_eval_s']:.0f} us)\n"
-    )
-    print(
-        "| method | time per fit (ms, median) | iterations | residual evals | Jacobian evals "
-        "| final cost / LM cost | max rel. diff of sigma, omega vs LM "
-        "| LM speed-up: fit / solver only |"
-    )
-    print("|---|---|---|---|---|---|---|---|")
-    print(
-        f"| expfit.fit (LM) | {ms(p['lm_median_s'])} | {p['lm_iterations_median']:g} "
-        f"(max {p['lm_iterations_max']}) | {p['lm_n_residual_median']:g} (max "
-        f"{p['lm_n_residual_max']}) | {p['lm_n_jacobian_median']:g} (max "
-        f"{p['lm_n_jacobian_max']}) | 1 | 0 | 1 |"
-    )
-    print(
-        f"| LM solver only (jitted loop, no statistics) | {ms(p['lm_solver_only_median_s'])} "
-        f"| same | same | same | 1 | 0 | 1 |"
-    )
-    for name, r in p["nelder_mead"].items():
+    if "paper" in parts:
+        repeats = 20 if args.quick else 50
+        nm_repeats = 5 if args.quick else 20
+        p = paper_case(repeats, nm_repeats)
+        results["paper_case"] = p
+        print("## 16 channels x 76 samples, j = 3, from the Appendix B estimate\n")
         print(
-            f"| Nelder-Mead, {name} ({r['repeats']} draws) | {ms(r['median_s'])} | "
-            f"{r['nit_median']:g} | {r['nfev_median']:g} | - | {r['cost_over_lm_median']:.6g} "
-            f"(max {r['cost_over_lm_max']:.6g}) | {r['max_rel_param_diff_vs_lm_median']:.2g} "
-            f"| {r['speedup_lm']:.0f}x / {r['speedup_lm_solver_only']:.0f}x |"
+            f"LM ({p['repeats']} fresh noise draws; compile {p['lm_compile_s']:.2f} s, first call "
+            f"{p['lm_first_call_s']:.2f} s; Appendix B estimate {ms(p['estimate_median_s'])} ms, "
+            f"not included; one jitted cost evaluation via scipy's call path "
+            f"{1e6 * p['cost_eval_s']:.0f} us)\n"
         )
-    print(
-        f'| expfit.fit, full-Jacobian route (`jacobian="full"`) | '
-        f"{ms(p['full_route_median_s'])} (min {ms(p['full_route_min_s'])}) | | | | | "
-        f"{p['route_max_rel_diff_sigma_omega']:.2g} (vs the Kaufman route, default tolerances) "
-        f"| |"
-    )
-    print(
-        f"\nexpfit.fit per call after compilation: Kaufman route {ms(p['lm_median_s'])} ms "
-        f"median (min {ms(p['lm_min_s'])}), full-Jacobian route {ms(p['full_route_median_s'])} "
-        f"ms: full / Kaufman = {p['full_over_kaufman_median']:.2f}x. Target (issue 14): "
-        f"<= 2 ms -> {'met' if p['lm_median_s'] <= 2e-3 else 'NOT met'} (median), "
-        f"{'met' if p['lm_min_s'] <= 2e-3 else 'NOT met'} (min)."
-    )
-    nm0 = p["nelder_mead"]["fminsearch defaults"]
-    status = "; ".join(p["lm_status"])
-    print(
-        f"\nLM converged on {p['lm_converged']}/{p['repeats']} draws ({status}); median max "
-        f"relative error of sigma, omega vs truth {p['lm_max_rel_err_vs_truth_median']:.2g} "
-        f"(Appendix B start: {p['estimate_max_rel_err']:.2g})."
-    )
-    nmt = p["nelder_mead"]["tight"]
-    print(
-        f"Targets: >= 50x faster than Nelder-Mead per fit (expfit.fit / solver only): "
-        f"{nm0['speedup_lm']:.0f}x / {nm0['speedup_lm_solver_only']:.0f}x (fminsearch "
-        f"defaults), {nmt['speedup_lm']:.0f}x / {nmt['speedup_lm_solver_only']:.0f}x (tight) -> "
-        f"{'met' if nm0['speedup_lm'] >= 50 else 'NOT met'} for expfit.fit; "
-        f"<= 20 objective evaluations "
-        f"(residual + Jacobian, worst draw): {p['lm_objective_evals_max']} -> "
-        f"{'met' if p['lm_objective_evals_max'] <= 20 else 'NOT met'}."
-    )
-    print(
-        f"Nelder-Mead not converged (hit its evaluation cap): defaults "
-        f"{nm0['not_converged']}/{nm0['repeats']}, tight "
-        f"{p['nelder_mead']['tight']['not_converged']}/{p['nelder_mead']['tight']['repeats']}.\n"
-    )
-
-    if args.only_paper:
-        out = Path(args.out)
-        merged = json.loads(out.read_text()) if out.exists() else {}
-        merged.update(results)
-        out.write_text(json.dumps(merged, indent=2) + "\n")
-        print(f"\nupdated paper_case in {args.out}")
-        return
+        print(
+            "| method | time per fit (ms, median) | iterations | residual evals | Jacobian evals "
+            "| final cost / LM cost | max rel. diff of sigma, omega vs LM "
+            "| LM speed-up: fit / solver only |"
+        )
+        print("|---|---|---|---|---|---|---|---|")
+        print(
+            f"| expfit.fit (LM) | {ms(p['lm_median_s'])} | {p['lm_iterations_median']:g} "
+            f"(max {p['lm_iterations_max']}) | {p['lm_n_residual_median']:g} (max "
+            f"{p['lm_n_residual_max']}) | {p['lm_n_jacobian_median']:g} (max "
+            f"{p['lm_n_jacobian_max']}) | 1 | 0 | 1 |"
+        )
+        print(
+            f"| LM solver only (jitted loop, no statistics) | {ms(p['lm_solver_only_median_s'])} "
+            f"| same | same | same | 1 | 0 | 1 |"
+        )
+        for name, r in p["nelder_mead"].items():
+            print(
+                f"| Nelder-Mead, {name} ({r['repeats']} draws) | {ms(r['median_s'])} | "
+                f"{r['nit_median']:g} | {r['nfev_median']:g} | - | {r['cost_over_lm_median']:.6g} "
+                f"(max {r['cost_over_lm_max']:.6g}) | {r['max_rel_param_diff_vs_lm_median']:.2g} "
+                f"| {r['speedup_lm']:.0f}x / {r['speedup_lm_solver_only']:.0f}x |"
+            )
+        print(
+            f'| expfit.fit, full-Jacobian route (`jacobian="full"`) | '
+            f"{ms(p['full_route_median_s'])} (min {ms(p['full_route_min_s'])}) | | | | | "
+            f"{p['route_max_rel_diff_sigma_omega']:.2g} (vs the Kaufman route, default tolerances) "
+            f"| |"
+        )
+        print(
+            f"\nexpfit.fit per call after compilation: Kaufman route {ms(p['lm_median_s'])} ms "
+            f"median (min {ms(p['lm_min_s'])}), full-Jacobian route {ms(p['full_route_median_s'])} "
+            f"ms: full / Kaufman = {p['full_over_kaufman_median']:.2f}x. Target (issue 14): "
+            f"<= 2 ms -> {'met' if p['lm_median_s'] <= 2e-3 else 'NOT met'} (median), "
+            f"{'met' if p['lm_min_s'] <= 2e-3 else 'NOT met'} (min)."
+        )
+        nm0 = p["nelder_mead"]["fminsearch defaults"]
+        status = "; ".join(p["lm_status"])
+        print(
+            f"\nLM converged on {p['lm_converged']}/{p['repeats']} draws ({status}); median max "
+            f"relative error of sigma, omega vs truth {p['lm_max_rel_err_vs_truth_median']:.2g} "
+            f"(Appendix B start: {p['estimate_max_rel_err']:.2g})."
+        )
+        nmt = p["nelder_mead"]["tight"]
+        print(
+            f"Targets: >= 50x faster than Nelder-Mead per fit (expfit.fit / solver only): "
+            f"{nm0['speedup_lm']:.0f}x / {nm0['speedup_lm_solver_only']:.0f}x (fminsearch "
+            f"defaults), {nmt['speedup_lm']:.0f}x / {nmt['speedup_lm_solver_only']:.0f}x "
+            "(tight) -> "
+            f"{'met' if nm0['speedup_lm'] >= 50 else 'NOT met'} for expfit.fit; "
+            f"<= 20 objective evaluations "
+            f"(residual + Jacobian, worst draw): {p['lm_objective_evals_max']} -> "
+            f"{'met' if p['lm_objective_evals_max'] <= 20 else 'NOT met'}."
+        )
+        print(
+            f"Nelder-Mead not converged (hit its evaluation cap): defaults "
+            f"{nm0['not_converged']}/{nm0['repeats']}, tight "
+            f"{p['nelder_mead']['tight']['not_converged']}/{p['nelder_mead']['tight']['repeats']}.\n"
+        )
 
     # 2 -------------------------------------------------------------------
-    cases = [(16, 76, 3), (16, 1000, 3), (64, 1000, 5), (256, 2000, 10), (256, 10000, 10)]
-    rows = []
-    print("## Scaling (each case and route in a fresh process)\n")
-    print(
-        "Kaufman: the default route (`LevenbergMarquardt()`); full: "
-        '`LevenbergMarquardt(jacobian="full")`, the forward-mode Jacobian of the '
-        "projected residual (the route before issue 14). Same data, same start.\n"
-    )
-    print(
-        "| channels | samples | pairs | T (ms) | compile (s) | time per fit (ms), Kaufman "
-        "| full (ms) | full / Kaufman | iterations Kaufman / full | residual / Jacobian evals "
-        "| converged | max rel. diff sigma, omega between routes | max rel. err vs truth "
-        "| Appendix B (s) |"
-    )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for m, n, j in cases:
-        if args.skip_largest and (m, n, j) == cases[-1]:
-            rows.append(dict(channels=m, samples=n, pairs=j, skipped="--skip-largest"))
-            print(f"| {m} | {n} | {j} | skipped (--skip-largest) | | | | | | | | | | |")
-            continue
-        size = m * n
-        rep = 2 if size >= 2_000_000 else 3 if size >= 500_000 else 5 if args.quick else 20
-        r = in_subprocess(["scaling", str(m), str(n), str(j), str(rep), "kaufman"], timeout=600)
-        # the reference route is slow on the large cases: one timed fit there
-        rep_full = 1 if size >= 500_000 else rep
-        rf = in_subprocess(["scaling", str(m), str(n), str(j), str(rep_full), "full"], timeout=900)
-        rows.append(dict(kaufman=r, full=rf))
-        if "median_s" not in r:
-            print(f"| {m} | {n} | {j} | {r} | | | | | | | | | | |")
-            continue
-        found = r["estimate_pairs_found"]
-        pad = "" if found == j else f" (found {found}/{j} pairs, rest padded as expfit.fit does)"
-        if "median_s" in rf:
-            full_ms = ms(rf["median_s"])
-            ratio = f"{rf['median_s'] / r['median_s']:.1f}x"
-            its = f"{r['iterations']} / {rf['iterations']}"
-            d = rel_err(
-                r["sigma_first"],
-                r["omega_first"],
-                np.array(rf["sigma_first"]),
-                np.array(rf["omega_first"]),
-            )
-            diff = f"{d:.2g}"
-        else:
-            full_ms, ratio, its, diff = str(rf), "", str(r["iterations"]), ""
+    if "scaling" in parts:
+        cases = [(16, 76, 3), (16, 1000, 3), (64, 1000, 5), (256, 2000, 10), (256, 10000, 10)]
+        rows = []
+        print("## Scaling (each case and route in a fresh process)\n")
         print(
-            f"| {m} | {n} | {j} | {1e3 * r['step_s']:.3g} | {r['compile_s']:.2f} | "
-            f"{ms(r['median_s'])} | {full_ms} | {ratio} | {its} "
-            f"| {r['n_residual']} / {r['n_jacobian']} | {r['converged']} | {diff} "
-            f"| {r['max_rel_err_vs_truth']:.2g} | {r['estimate_s']:.2f}{pad} |",
-            flush=True,
+            "Kaufman: the default route (`LevenbergMarquardt()`); full: "
+            '`LevenbergMarquardt(jacobian="full")`, the forward-mode Jacobian of the '
+            "projected residual (the route before issue 14). Same data, same start.\n"
         )
-    results["scaling"] = rows
+        print(
+            "| channels | samples | pairs | T (ms) | compile (s) | time per fit (ms), Kaufman "
+            "| full (ms) | full / Kaufman | iterations Kaufman / full | residual / Jacobian evals "
+            "| converged | max rel. diff sigma, omega between routes | max rel. err vs truth "
+            "| Appendix B (s) |"
+        )
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+        for m, n, j in cases:
+            if cases_filter is not None and (m, n, j) not in cases_filter:
+                continue
+            if args.skip_largest and (m, n, j) == cases[-1]:
+                rows.append(dict(channels=m, samples=n, pairs=j, skipped="--skip-largest"))
+                print(f"| {m} | {n} | {j} | skipped (--skip-largest) | | | | | | | | | | |")
+                continue
+            size = m * n
+            rep = 2 if size >= 2_000_000 else 3 if size >= 500_000 else 5 if args.quick else 20
+            r = in_subprocess(["scaling", str(m), str(n), str(j), str(rep), "kaufman"], timeout=600)
+            # the reference route is slow on the large cases: one timed fit there
+            rep_full = 1 if size >= 500_000 else rep
+            rf = in_subprocess(
+                ["scaling", str(m), str(n), str(j), str(rep_full), "full"], timeout=900
+            )
+            rows.append(dict(kaufman=r, full=rf))
+            if "median_s" not in r:
+                print(f"| {m} | {n} | {j} | {r} | | | | | | | | | | |")
+                continue
+            found = r["estimate_pairs_found"]
+            pad = (
+                "" if found == j else f" (found {found}/{j} pairs, rest padded as expfit.fit does)"
+            )
+            if "median_s" in rf:
+                full_ms = ms(rf["median_s"])
+                ratio = f"{rf['median_s'] / r['median_s']:.1f}x"
+                its = f"{r['iterations']} / {rf['iterations']}"
+                d = rel_err(
+                    r["sigma_first"],
+                    r["omega_first"],
+                    np.array(rf["sigma_first"]),
+                    np.array(rf["omega_first"]),
+                )
+                diff = f"{d:.2g}"
+            else:
+                full_ms, ratio, its, diff = str(rf), "", str(r["iterations"]), ""
+            print(
+                f"| {m} | {n} | {j} | {1e3 * r['step_s']:.3g} | {r['compile_s']:.2f} | "
+                f"{ms(r['median_s'])} | {full_ms} | {ratio} | {its} "
+                f"| {r['n_residual']} / {r['n_jacobian']} | {r['converged']} | {diff} "
+                f"| {r['max_rel_err_vs_truth']:.2g} | {r['estimate_s']:.2f}{pad} |",
+                flush=True,
+            )
+        results["scaling"] = rows
 
     # 3 -------------------------------------------------------------------
-    if args.skip_refit:
-        Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
-        print(f"\nwrote {args.out} (refit part skipped)")
-        return
-    print("\n## Batched refit (expfit.refit_batch, 16 x 76, j = 3, optax L-BFGS)\n")
-    print(
-        "| datasets | chunk | compile (s) | call after compile (s) | datasets / s "
-        "| steps median (max) | converged |"
-    )
-    print("|---|---|---|---|---|---|---|")
-    refits = []
-    for D in (10, 100):
-        r = in_subprocess(["refit", str(D), "0"], timeout=args.refit_timeout)
-        attempts = [r]
-        if r.get("timed_out") and D > 25:
-            r = in_subprocess(["refit", str(D), "25"], timeout=args.refit_timeout)
-            attempts.append(r)
-        refits.append(dict(datasets=D, attempts=attempts))
-        for a in attempts:
-            if "datasets_per_s" in a:
-                print(
-                    f"| {D} | {a['chunk']} | {a['compile_s']:.2f} | {a['call_s']:.3g} | "
-                    f"{a['datasets_per_s']:.0f} | {a['steps_median']:g} ({a['steps_max']}) | "
-                    f"{a['converged']}/{D} |",
-                    flush=True,
+    if "refit" in parts and not args.skip_refit:
+        print(
+            "\n## Batched refit (expfit.refit_batch, 16 x 76, j = 3, Levenberg-Marquardt; "
+            f"{expfit_refit_lanes()} datasets per vmapped group)\n"
+        )
+        print(
+            "| datasets | chunk | compile (s) | call after compile (s) | datasets / s "
+            "| datasets / CPU s | steps median (max) | converged |"
+        )
+        print("|---|---|---|---|---|---|---|---|")
+        refits = []
+        datasets = [int(v) for v in args.datasets.split(",")]
+        for D in datasets:
+            r = in_subprocess(["refit", str(D), "0"], timeout=args.refit_timeout)
+            attempts = [r]
+            if r.get("timed_out") and D > 25:
+                r = in_subprocess(["refit", str(D), "25"], timeout=args.refit_timeout)
+                attempts.append(r)
+            if D == max(datasets) and expfit_refit_lanes() != OLD_LM_LANES:
+                # side by side, same data: the group width before issue 14's change
+                attempts.append(
+                    in_subprocess(
+                        ["refit", str(D), "0", str(OLD_LM_LANES)], timeout=args.refit_timeout
+                    )
                 )
-            elif a.get("timed_out"):
-                print(
-                    f"| {D} | {'25' if a is not attempts[0] else D} | timed out after "
-                    f"{a['timeout_s']:.0f} s | | | | |",
-                    flush=True,
-                )
-            else:
-                print(f"| {D} | | error: {a.get('error')} | | | | |", flush=True)
-    results["refit_batch"] = refits
+            refits.append(dict(datasets=D, attempts=attempts))
+            for a in attempts:
+                if "datasets_per_s" in a:
+                    print(
+                        f"| {D} | {a['chunk']} ({a['lanes']} lanes) | {a['compile_s']:.2f} | "
+                        f"{a['call_s']:.3g} | "
+                        f"{a['datasets_per_s']:.0f} | {a['datasets_per_cpu_s']:.0f} | "
+                        f"{a['steps_median']:g} ({a['steps_max']}) | "
+                        f"{a['converged']}/{D} |",
+                        flush=True,
+                    )
+                elif a.get("timed_out"):
+                    print(
+                        f"| {D} | {'25' if a is not attempts[0] else D} | timed out after "
+                        f"{a['timeout_s']:.0f} s | | | | |",
+                        flush=True,
+                    )
+                else:
+                    print(f"| {D} | | error: {a.get('error')} | | | | |", flush=True)
+        results["refit_batch"] = refits
 
-    Path(args.out).write_text(json.dumps(results, indent=2) + "\n")
-    print(f"\nwrote {args.out}")
+    out = Path(args.out)
+    if parts != set(PARTS):
+        # a partial run updates its entries of an existing results file
+        merged = json.loads(out.read_text()) if out.exists() else {}
+        old_rows = merged.get("scaling", [])
+        merged.update(results)
+        if "scaling" in parts and cases_filter is not None:
+            merged["scaling"] = _merge_scaling(old_rows, results["scaling"])
+        results = merged
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"\nwrote {out} ({', '.join(sorted(parts))})")
 
 
 if __name__ == "__main__":

@@ -36,8 +36,21 @@ def _run(tmp_path: Path, script: str, *args: str, timeout: float = 600) -> str:
 
 
 @pytest.mark.timeout(900)
-def test_bench_chain_routes_agree(tmp_path):
-    out = _run(tmp_path, "bench_chain.py", "--variants", "2", "--no-symbolic")
+def test_bench_chain_routes_agree(tmp_path, fox_tests):
+    # The benchmark's own model is the automatic-order fit (one compiled program per
+    # order); its routes are what this smoke run is for, so it gets a fixed-order fit
+    # with the same x(0) = x'(0) = 0 constraints (python-control's interconnect refuses
+    # a velocity feedthrough) through its --model option.
+    import json
+
+    from gqcar.identify import fit_step_tests
+
+    ident = fit_step_tests(fox_tests, 5, zero_initial_displacement=True, zero_initial_velocity=True)
+    model = tmp_path / "MODEL.json"
+    model.write_text(json.dumps(ident.to_model_json()))
+    out = _run(
+        tmp_path, "bench_chain.py", "--variants", "2", "--no-symbolic", "--model", str(model)
+    )
     agreement = r"DC gain agreement gqcar vs python-control route: (\S+), vs jit route: (\S+)"
     m = re.search(agreement, out)
     assert m, out[-1500:]

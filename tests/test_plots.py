@@ -94,3 +94,63 @@ def test_figure_without_path_has_the_data():
     ph = ax_ph.lines[0].get_ydata()
     assert ph[0] == pytest.approx(np.degrees(np.angle(G["a"][0])), abs=1e-9) and ph[-1] < -170
     assert [t.get_text() for t in ax_mag.get_legend().get_texts()] == ["a", "b"]
+
+
+def _one_pair_fit(input_models: dict[str, str]):
+    """A stand-in for an Identified fit: one pole pair, hand-set residues, FL and RL tests."""
+    from types import SimpleNamespace
+
+    from gqcar.modal import ModalModel
+
+    sigma, omega = 2.0, 12.0
+    rng = np.random.default_rng(5)
+    res = (rng.normal(size=(4, 4)) + 1j * rng.normal(size=(4, 4)))[:, :, None] * 1e-6
+    D = rng.normal(size=(4, 4)) * 1e-7
+    model = ModalModel([sigma], [omega], res, D)
+    t = np.linspace(0.0, 1.5, 76)
+    tests = {}
+    for e in input_models:
+        # a force that is 1 kN from t = 0 on with a 2 % ripple: measured and ideal differ
+        force = 1000.0 * (1.0 + 0.02 * np.sin(9.0 * t))
+        tests[e] = SimpleNamespace(
+            time_s=t, force_N=force, step_force_N=1000.0, receptance_m_per_N=np.zeros((4, t.size))
+        )
+    ident = SimpleNamespace(
+        tests=_Tests(tests),
+        fit=SimpleNamespace(n_pairs=1),
+        model=model,
+        input_models=dict(input_models),
+    )
+    return ident, (sigma, omega, res, D), t
+
+
+class _Tests(dict):
+    """``tests[e]`` and ``tests.excited``, as :class:`gqcar.steptests.StepTests` offers them."""
+
+    @property
+    def excited(self):
+        return tuple(self)
+
+
+def test_plot_fit_draws_the_input_model_each_test_was_fitted_to():
+    """An ideal-step test: the closed-form step response, written out here from eq. (1);
+    a measured test: the response to its force (differs by the ripple)."""
+    from gqcar.corners import CORNERS
+    from gqcar.plots.fit import MM_PER_KN, plot_fit
+
+    ident, (sigma, omega, res, D), t = _one_pair_fit({"FL": "step", "RL": "measured"})
+    fig = plot_fit(ident, None)
+    ax_fl, ax_rl = fig.axes[:2]
+    p = -sigma + 1j * omega
+    e = CORNERS.index("FL")
+    # x(t) = 2 Re(r (e^{pt} - 1) / p) + D per newton of an ideal step
+    expected = 2.0 * (res[e, :, 0][:, None] * (np.exp(p * t) - 1.0) / p).real + D[e][:, None]
+    fitted = [line.get_ydata() for line in ax_fl.lines[1::2]]  # data, fit per channel
+    np.testing.assert_allclose(np.array(fitted) / MM_PER_KN, expected, rtol=1e-12, atol=1e-18)
+    er = CORNERS.index("RL")
+    step_rl = 2.0 * (res[er, :, 0][:, None] * (np.exp(p * t) - 1.0) / p).real + D[er][:, None]
+    drawn_rl = np.array([line.get_ydata() for line in ax_rl.lines[1::2]]) / MM_PER_KN
+    # the ripple's share: the static term alone moves by 2 % of D at the ripple's peaks
+    assert np.max(np.abs(drawn_rl - step_rl)) > 1e-3 * np.max(np.abs(step_rl))
+    # at t = 0 the body is at rest and the force is 1 kN: only the static term shows
+    np.testing.assert_allclose(drawn_rl[:, 0], D[er], rtol=1e-12)

@@ -155,8 +155,15 @@ def _refit_many(x0, problem, y, group_mean, settings):
 BATCH_LANES = 8
 """optax route: datasets advanced together (vmapped) inside the sequential lax.map."""
 
-LM_LANES = 256
-"""LM route: datasets advanced together (vmapped) inside the sequential lax.map."""
+LM_LANES = 32
+"""LM route: datasets advanced together (vmapped) inside the sequential lax.map.
+
+Narrow groups stop at their own slowest lane (6 iterations median, 10 worst on
+16 x 76, j = 3) instead of every dataset running until the slowest of the
+batch stops, and their working arrays stay in cache; too narrow a group pays
+the loop's fixed cost per few datasets.  ``benchmarks/bench_expfit.py``'s refit
+part compares this width with the former 256 (numbers in
+``benchmarks/results_expfit.json``)."""
 
 
 @partial(jax.jit, static_argnames=("solver", "lanes"))

@@ -39,7 +39,8 @@ def plot_fit(identified, path: str | os.PathLike | None, tests: Sequence[str] | 
     The fitted curves are the model's response to each test's recorded force
     history (first-order hold, :meth:`gqcar.modal.ModalModel.response`), per
     newton of the nominal step, so that a rig's rise and sag show in the fit as
-    they do in the data.
+    they do in the data; a test fitted as an ideal step (input model ``"step"``)
+    is drawn as the model's step response, the curve it was fitted to.
 
     Args:
         identified: :class:`gqcar.identify.Identified`.
@@ -55,7 +56,12 @@ def plot_fit(identified, path: str | os.PathLike | None, tests: Sequence[str] | 
     for ax, e in zip(axes.flat, names, strict=False):
         test = identified.tests[e]
         tt = np.asarray(test.time_s, float)
-        curves = identified.model.response(tt, test.force_N, e) / test.step_force_N
+        if identified.input_models.get(e) == "step":
+            # fitted to the ideal step of its nominal force: that is the fit's curve
+            # (closed form in numpy; no compiled first-order-hold recursion)
+            curves = identified.model.step_response(tt)[CORNERS.index(e)]
+        else:
+            curves = identified.model.response(tt, test.force_N, e) / test.step_force_N
         _panel(ax, test, tt, curves, f"step force at {e} (j = {f.n_pairs})")
     for ax in list(axes.flat)[len(names) :]:
         ax.set_visible(False)
