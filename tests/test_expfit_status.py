@@ -9,8 +9,8 @@ import pytest
 from test_expfit_synth import synth
 
 import expfit
-from expfit import FitFlag, SolverStatus
-from expfit.order import _verdict
+from expfit import FitFlag, ResidualPairs, SolverStatus
+from expfit.order import order_verdict
 
 
 def test_solver_status_members_carry_messages_and_parse():
@@ -43,10 +43,16 @@ def test_admissibility_reads_flags_not_texts():
     t, Y = synth(seed=12)
     f = expfit.fit(t, Y, 3)
     reworded = dataclasses.replace(f, warnings=("rank-deficient Jacobian, did not converge",))
-    assert _verdict(reworded) == "admissible" and reworded.admissible
+    assert order_verdict(reworded) == (True, None) and reworded.admissible
     flagged = dataclasses.replace(f, flags=frozenset({FitFlag.COINCIDENT_PAIRS}), warnings=())
     assert not flagged.admissible
-    assert _verdict(flagged) == "rejected: " + FitFlag.COINCIDENT_PAIRS.summary
+    assert order_verdict(flagged) == (False, FitFlag.COINCIDENT_PAIRS)
+    # residual pairs admitted: a bound flag alone no longer rejects a determined fit,
+    # any other disqualifying flag still does
+    bound = dataclasses.replace(f, flags=frozenset({FitFlag.OMEGA_AT_NYQUIST}), warnings=())
+    assert order_verdict(bound) == (False, FitFlag.OMEGA_AT_NYQUIST)
+    assert order_verdict(bound, ResidualPairs.ADMIT) == (True, None)
+    assert order_verdict(flagged, ResidualPairs.ADMIT) == (False, FitFlag.COINCIDENT_PAIRS)
     assert {flag.value for flag in FitFlag} >= {"decay_unresolved", "rank_deficient"}
     assert not FitFlag.POOR_FIT.disqualifying and FitFlag.DECAY_UNRESOLVED.disqualifying
     assert np.all([isinstance(flag.summary, str) for flag in FitFlag])

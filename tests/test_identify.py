@@ -99,41 +99,13 @@ def test_default_auto_beats_era_on_noise_free_data(fox_auto, ref_modes):
     the same data reaches 0.00023 % / 0.000013 % at j = 8 (0.022 % / 0.002 % at j = 5),
     the default 0.00018 % / 0.000029 % (peer table, data/README.md); held to twice that.
     It needs the aliased frame modes as residual pairs (0.176 % / 0.033 % without)."""
-    from gqcar.identify import residual_pairs
+    from expfit import residual_pairs
 
     es, ew = _rel(fox_auto, ref_modes)
     assert np.all(es < 3.6e-6) and np.all(ew < 6e-7), (es, ew)
     assert np.any(residual_pairs(fox_auto.fit))
     assert fox_auto.model.info["residual_pairs"]
     assert "residual pair" in fox_auto.report()
-
-
-def test_auto_admits_an_aliased_pair():
-    """Two modes in the band and one whose 317.26 rad/s aliases to 0.99 pi/T at T = 0.01 s:
-    exact samples of eq. (1), so the true poles are known.  An order that keeps the
-    aliased pair fits to round-off; without it the two modes are biased."""
-    import expfit
-    from gqcar.identify import residual_pairs, select_order
-
-    t = 0.01 * np.arange(200)
-    rng = np.random.default_rng(0)
-    modes = [(2.0, 13.0), (3.5, 17.0), (10.0, 317.26)]
-    Y = np.array(
-        [
-            rng.normal()
-            + sum(
-                np.exp(-s * t) * (a * np.sin(w * t) + b * np.cos(w * t))
-                for (s, w), (a, b) in zip(modes, rng.normal(size=(3, 2)), strict=True)
-            )
-            for _ in range(3)
-        ]
-    )
-    fit = select_order(lambda j, start: expfit.fit(t, Y, j, initial=start), [(t, Y)], 3)
-    assert fit.n_pairs == 3
-    np.testing.assert_allclose(fit.sigma, [2.0, 3.5, 10.0], rtol=1e-8)
-    np.testing.assert_allclose(fit.omega, [13.0, 17.0, 2 * np.pi / 0.01 - 317.26], rtol=1e-8)
-    np.testing.assert_array_equal(residual_pairs(fit), [False, False, True])
-    assert "residual pair" in fit.order_selection[-1]["verdict"]
 
 
 def test_rig_paper_setting_within_three_se(rig_j3, ref_modes):

@@ -8,15 +8,14 @@ import scipy.linalg
 import scipy.signal
 import sympy as sp
 
+from gqcar.lti.modes import modes_of, wheel_hop_mode
 from gqcar.modal import ModalModel
 from gqcar.params import paper_baseline
 from gqcar.quarter_car import (
     QuarterCar,
-    modes_of,
     wheel_hop_eq26_damping,
     wheel_hop_eq27_hz,
     wheel_hop_from_poles,
-    wheel_hop_mode,
 )
 
 

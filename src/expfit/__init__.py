@@ -29,11 +29,12 @@ Layout (imports point one way): ``basis``/``stepbasis`` -> ``problem`` ->
 
 from expfit._numerics import in_numerics, numerics
 from expfit.api import fit
+from expfit.diagnostics import residual_pairs
 from expfit.estimate import InitialEstimate, initial_estimate
 from expfit.refit import BatchRefit, GradientRefit, refit, refit_batch
 from expfit.result import FitResult, order_selection_lines
 from expfit.solver import LevenbergMarquardt
-from expfit.status import FitFlag, SolverStatus
+from expfit.status import FitFlag, ResidualPairs, SolverStatus
 from expfit.stepbasis import residues_from_step_coefficients, step_basis, step_coefficients
 
 __all__ = [
@@ -43,6 +44,7 @@ __all__ = [
     "GradientRefit",
     "InitialEstimate",
     "LevenbergMarquardt",
+    "ResidualPairs",
     "SolverStatus",
     "fit",
     "in_numerics",
@@ -51,6 +53,7 @@ __all__ = [
     "order_selection_lines",
     "refit",
     "refit_batch",
+    "residual_pairs",
     "residues_from_step_coefficients",
     "step_basis",
     "step_coefficients",

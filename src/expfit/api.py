@@ -15,6 +15,7 @@ from expfit.fixed_order import fit_blocks
 from expfit.order import select_order
 from expfit.result import FitResult
 from expfit.solver import LevenbergMarquardt
+from expfit.status import ResidualPairs
 from expfit.validate import as_blocks, check_inputs, check_tie_groups
 
 
@@ -32,6 +33,7 @@ def fit(
     initial: tuple[Sequence[float], Sequence[float]] | None = None,
     solver: LevenbergMarquardt = LevenbergMarquardt(),
     max_pairs: int = 8,
+    residual_pairs: ResidualPairs | str = ResidualPairs.REJECT,
 ) -> FitResult:
     """Fit one set of poles shared by all channels to step or input responses (eq. 1-5).
 
@@ -69,6 +71,11 @@ def fit(
             estimate (then the sampling need not be uniform).
         solver: the nonlinear least-squares solver and its tolerances.
         max_pairs: largest order tried by ``n_pairs="auto"``.
+        residual_pairs: :class:`ResidualPairs` (or ``"reject"``, ``"admit"``):
+            whether ``n_pairs="auto"`` may admit an order with pairs at omega ~ 0,
+            omega ~ pi/T or a decay beyond the sampling, the sampled trace of
+            modes above the band (see :mod:`expfit.order`).  Default: rejected,
+            like every pair at a bound.  Ignored at a fixed order.
 
     Returns:
         :class:`FitResult` with ``.sigma`` and ``.omega`` ordered by omega.  A
@@ -100,6 +107,7 @@ def fit(
             "the response at t = 0 (x(0) = d u(0)); drop one of them (without a static term "
             "x(0) = 0 holds by construction)"
         )
+    residual_pairs = ResidualPairs.parse(residual_pairs)
     blocks = as_blocks(t, Y, uniform=initial is None)
     inputs = check_inputs(blocks, inputs)
     tie_groups = check_tie_groups(blocks, tie_groups)
@@ -111,5 +119,5 @@ def fit(
         solver=solver,
     )
     if isinstance(n_pairs, str):
-        return select_order(blocks, max_pairs=max_pairs, **options)
+        return select_order(blocks, max_pairs=max_pairs, residual_pairs=residual_pairs, **options)
     return fit_blocks(blocks, int(n_pairs), initial=initial, **options)

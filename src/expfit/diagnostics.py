@@ -38,6 +38,10 @@ RANK_RTOL = 1e-10
 DECAY_UNRESOLVED_FRACTION = 0.5
 """A pair with sigma above this fraction of the decay bound (pi/T: it loses 80 % of its
 amplitude per sample) is flagged as unresolved: not a mode."""
+OMEGA_NYQUIST_RATIO = 0.98
+"""omega / (pi/T) above this: a pair at the Nyquist frequency (a negative real z-plane pole)."""
+OMEGA_ZERO_RATIO = 1e-3
+"""omega / (pi/T) below this: a pair at frequency 0 (a positive real z-plane pole)."""
 FULL_COVARIANCE_MAX = 2000
 """Largest number of parameters for which ``covariance_full`` is formed (memory, JSON size)."""
 
@@ -179,24 +183,30 @@ def flags_and_warnings(
         )
     ratio = omega / omega_max
     se = np.sqrt(np.clip(np.diag(cov_nn), 0, None))
-    for k in range(j):
-        if ratio[k] > 0.98:
+    # The tests as arrays; texts are made only for the pairs that raise a flag.
+    at_nyquist = ratio > OMEGA_NYQUIST_RATIO
+    at_zero = ratio < OMEGA_ZERO_RATIO
+    sigma_zero = sigma < 1e-6 * omega_max
+    unresolved = sigma > DECAY_UNRESOLVED_FRACTION * sigma_max
+    loose = (se[:j] > 0.5 * sigma) | (se[j:] > 0.5 * omega)
+    for k in np.flatnonzero(at_nyquist | at_zero | sigma_zero | unresolved | loose):
+        if at_nyquist[k]:
             raise_(
                 FitFlag.OMEGA_AT_NYQUIST,
                 f"pair {k + 1}: omega = {omega[k]:.4g} rad/s is at the Nyquist bound "
                 f"pi/T = {omega_max:.4g} (aliased or spurious mode)",
             )
-        if ratio[k] < 1e-3:
+        if at_zero[k]:
             raise_(
                 FitFlag.OMEGA_AT_ZERO,
                 f"pair {k + 1}: omega = {omega[k]:.4g} rad/s is at the lower bound 0",
             )
-        if sigma[k] < 1e-6 * omega_max:
+        if sigma_zero[k]:
             raise_(
                 FitFlag.SIGMA_AT_ZERO,
                 f"pair {k + 1}: sigma = {sigma[k]:.3g} 1/s is at the lower bound 0",
             )
-        if sigma[k] > DECAY_UNRESOLVED_FRACTION * sigma_max:
+        if unresolved[k]:
             raise_(
                 FitFlag.DECAY_UNRESOLVED,
                 f"pair {k + 1}: sigma = {sigma[k]:.4g} 1/s decays faster than the sampling "
@@ -204,18 +214,15 @@ def flags_and_warnings(
                 f"{DECAY_UNRESOLVED_FRACTION * sigma_max:.4g} 1/s): not a mode; "
                 f"use fewer pairs",
             )
-        if se[k] > 0.5 * sigma[k] or se[j + k] > 0.5 * omega[k]:
+        if loose[k]:
             raise_(
                 FitFlag.POORLY_DETERMINED,
                 f"pair {k + 1} is poorly determined (standard error above half its value)",
             )
     poles = -sigma + 1j * omega
-    for a in range(j):
-        for b in range(a + 1, j):
-            if abs(poles[a] - poles[b]) < 1e-3 * abs(poles[a]):
-                raise_(
-                    FitFlag.COINCIDENT_PAIRS, f"pairs {a + 1} and {b + 1} coincide: use fewer pairs"
-                )
+    close = np.abs(poles[:, None] - poles[None, :]) < 1e-3 * np.abs(poles)[:, None]
+    for a, b in zip(*np.nonzero(np.triu(close, 1)), strict=True):
+        raise_(FitFlag.COINCIDENT_PAIRS, f"pairs {a + 1} and {b + 1} coincide: use fewer pairs")
     worst = int(np.argmax(nrmse))
     if nrmse[worst] > POOR_FIT_NRMSE:
         raise_(
@@ -224,6 +231,42 @@ def flags_and_warnings(
             f"(> {POOR_FIT_NRMSE}); {int(np.sum(nrmse > POOR_FIT_NRMSE))} channel(s) above",
         )
     return frozenset(flags), tuple(texts)
+
+
+def residual_pair_mask(
+    sigma: np.ndarray, omega: np.ndarray, omega_max: float, sigma_max: float
+) -> np.ndarray:
+    """Boolean mask of the *residual pairs*: where a continuous-time mode is not resolved.
+
+    A pair with ``omega / omega_max`` below :data:`OMEGA_ZERO_RATIO` or above
+    :data:`OMEGA_NYQUIST_RATIO` (a real z-plane pole, positive or negative), or
+    with ``sigma`` above :data:`DECAY_UNRESOLVED_FRACTION` of ``sigma_max``, is
+    not a mode of the band (the same bounds as the flags of
+    :func:`flags_and_warnings`).  On a record of modes above the band it is how
+    the sampling shows them: a mode above pi/T aliases to a real z-plane pole
+    pair, and a fast mode leaves a transient of a few samples.  Such pairs are
+    the discrete-time counterpart of a static term: they carry the
+    deterministic share of the modes left out, which a static term cannot.
+    """
+    ratio = np.asarray(omega, float) / omega_max
+    return (
+        (ratio < OMEGA_ZERO_RATIO)
+        | (ratio > OMEGA_NYQUIST_RATIO)
+        | (np.asarray(sigma, float) > DECAY_UNRESOLVED_FRACTION * sigma_max)
+    )
+
+
+def residual_pairs(fit) -> np.ndarray:
+    """:func:`residual_pair_mask` of a :class:`~expfit.FitResult` (pairs ordered by omega).
+
+    ``omega_max = pi / T`` of the coarsest block, ``sigma_max`` the fit's decay
+    bound (``fit.info["sigma_max"]``), as in the fit's flags.
+    """
+    dt = max(float(t[1] - t[0]) for t in fit.times)
+    omega_max = np.pi / dt
+    return residual_pair_mask(
+        fit.sigma, fit.omega, omega_max, float(fit.info.get("sigma_max", omega_max))
+    )
 
 
 def joint_covariance_traced(

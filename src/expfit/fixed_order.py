@@ -11,12 +11,16 @@ over j) <- ``api`` (:func:`expfit.fit`); nothing here imports upward.
 
 from __future__ import annotations
 
+import concurrent.futures
+import os
+import threading
 from functools import partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from expfit._numerics import numerics
 from expfit.diagnostics import (
     FULL_COVARIANCE_MAX,
     flags_and_warnings,
@@ -86,34 +90,21 @@ def evaluate(x: jax.Array, problem: Problem, factored: bool = True) -> dict:
     half[0 : 2 * j : 2], half[1 : 2 * j : 2] = 0.5, -0.5
     L = (jnp.asarray(half) * problem.coefficient_scale)[:, None] * jnp.asarray(d["N"])
     m, q = st.n_channels, st.n_basis
-    full = 2 * j + m * q <= FULL_COVARIANCE_MAX
-    if factored:
-        cov_nn, cov_full, deficient = joint_covariance_factored_traced(
-            out["dbasis"],
-            out["pair"],
-            out["basis"],
-            st.block_sizes,
-            jnp.asarray(d["group"]),
-            jnp.asarray(d["slot"]),
-            st.n_groups,
-            st.group_size,
-            s2,
-            L,
-            full=full,
-        )
-    else:
-        cov_nn, cov_full, deficient = joint_covariance_traced(
-            out["A"],
-            out["basis"],
-            st.block_sizes,
-            jnp.asarray(d["group"]),
-            jnp.asarray(d["slot"]),
-            st.n_groups,
-            st.group_size,
-            s2,
-            L,
-            full=full,
-        )
+    # The two routes differ only in how the Jacobian of the nonlinear parameters enters.
+    jacobian = (out["dbasis"], out["pair"]) if factored else (out["A"],)
+    route = joint_covariance_factored_traced if factored else joint_covariance_traced
+    cov_nn, cov_full, deficient = route(
+        *jacobian,
+        out["basis"],
+        st.block_sizes,
+        jnp.asarray(d["group"]),
+        jnp.asarray(d["slot"]),
+        st.n_groups,
+        st.group_size,
+        s2,
+        L,
+        full=2 * j + m * q <= FULL_COVARIANCE_MAX,
+    )
     # A, the basis and its derivatives served the covariance only: not sent back.
     out = {k: v for k, v in out.items() if k not in ("A", "basis", "dbasis", "pair")}
     out.update(cov_nn=cov_nn, rank_deficient=deficient)
@@ -146,6 +137,86 @@ def _solve_and_evaluate_packed(x0: jax.Array, problem: Problem, solver: Levenber
     return jnp.concatenate([jnp.ravel(v).astype(jnp.float64) for v in leaves])
 
 
+_AHEAD: dict = {}
+"""Programs compiled ahead (:func:`compile_ahead`) per layout key: a Future, then its result."""
+_AHEAD_LOCK = threading.Lock()
+_EXECUTOR: concurrent.futures.ThreadPoolExecutor | None = None
+
+
+def _compile(x0: np.ndarray, problem: Problem, solver: LevenbergMarquardt):
+    with numerics():  # JAX's x64 and device settings are per thread
+        return _solve_and_evaluate_packed.lower(x0, problem, solver=solver).compile()
+
+
+def _spare_core() -> bool:
+    """Whether a core is idle: the 1-minute load average is below ``cpu_count - 1``.
+
+    Compiling ahead only pays where the second compile gets a core of its own;
+    on a machine that other processes keep busy the two threads only share
+    what they leave, and the search measured slower, not faster.
+    """
+    try:
+        return os.getloadavg()[0] < (os.cpu_count() or 1) - 1
+    except (AttributeError, OSError):  # no load average on this platform
+        return (os.cpu_count() or 1) > 1
+
+
+def compile_ahead(blocks, n_pairs: int, *, solver: LevenbergMarquardt, **options) -> None:
+    """Start compiling the program of order ``n_pairs`` in a background thread.
+
+    The order search (:mod:`expfit.order`) calls it for order j + 1 before it
+    fits order j: XLA compiles outside the GIL, so the next order's program
+    (or its load from the persistent cache) is made on the second core while
+    this one compiles and runs; compilation, not arithmetic, is most of an
+    automatic order's time.  :func:`solve_and_evaluate` then runs the
+    ahead-of-time executable (the same program, so the same answer).  An
+    order that the record cannot support (``ValueError``) is not compiled, and
+    nothing is compiled ahead when no core is idle (:func:`_spare_core`).
+    """
+    global _EXECUTOR
+    if not _spare_core():
+        return
+    try:
+        problem = make_problem(blocks, n_pairs, **options)
+    except ValueError:
+        return
+    x0 = np.zeros(2 * n_pairs)
+    key = _layout_key(x0, problem, solver)
+    with _AHEAD_LOCK:
+        if key in _AHEAD:
+            return
+        if _EXECUTOR is None:
+            _EXECUTOR = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="expfit")
+        _AHEAD[key] = _EXECUTOR.submit(_compile, x0, problem, solver)
+
+
+def discard_ahead() -> None:
+    """Cancel the :func:`compile_ahead` requests that have not started (kept: the finished)."""
+    with _AHEAD_LOCK:
+        for key, entry in list(_AHEAD.items()):
+            if isinstance(entry, concurrent.futures.Future) and entry.cancel():
+                del _AHEAD[key]
+
+
+def _ahead_of_time(key: tuple):
+    """The executable :func:`compile_ahead` made for ``key`` (waiting for it), or None."""
+    with _AHEAD_LOCK:
+        entry = _AHEAD.get(key)
+    if entry is None:
+        return None
+    if isinstance(entry, concurrent.futures.Future):
+        try:
+            entry = entry.result()
+        except Exception:  # noqa: BLE001 -- the jit path below compiles it again and reports
+            entry = None
+        with _AHEAD_LOCK:
+            if entry is None:
+                _AHEAD.pop(key, None)
+            else:
+                _AHEAD[key] = entry
+    return entry
+
+
 def solve_and_evaluate(x0: jax.Array, problem: Problem, solver: LevenbergMarquardt):
     """(:class:`SolverReport`, :func:`expfit.projection.at_solution`) as numpy, one compiled call.
 
@@ -153,8 +224,14 @@ def solve_and_evaluate(x0: jax.Array, problem: Problem, solver: LevenbergMarquar
     counters and codes are exact in it): one dispatch and one transfer per fit,
     where a transfer per array costs more than the arithmetic at these sizes.
     """
-    flat = np.asarray(_solve_and_evaluate_packed(x0, problem, solver))
-    treedef, specs = _LAYOUTS[_layout_key(x0, problem, solver)]
+    key = _layout_key(x0, problem, solver)
+    compiled = _ahead_of_time(key) if _AHEAD else None
+    flat = np.asarray(
+        compiled(x0, problem)
+        if compiled is not None
+        else _solve_and_evaluate_packed(x0, problem, solver)
+    )
+    treedef, specs = _LAYOUTS[key]
     leaves = [
         flat[sl].reshape(shape) if cast is None else flat[sl].reshape(shape).astype(cast)
         for sl, shape, cast in specs
@@ -300,9 +377,10 @@ def finish(
     st = problem.structure
     j = st.n_pairs
     if evaluated is None:
-        evaluated = _at_solution(report.x, problem)
-    report, out = jax.device_get((report, evaluated))  # a no-op on numpy values
-    out = {k: np.asarray(v) for k, v in out.items()}
+        report, out = jax.device_get((report, _at_solution(report.x, problem)))
+        out = {k: np.asarray(v) for k, v in out.items()}
+    else:  # from solve_and_evaluate: numpy already
+        out = evaluated
     order = np.argsort(out["omega"], kind="stable")
     sigma, omega = out["sigma"][order], out["omega"][order]
     beta = out["beta"]  # (m, p): [a_1, b_1, ..., (d)] solver order
@@ -318,11 +396,12 @@ def finish(
     for tb, Yb in blocks:
         F = fitted_all[start : start + Yb.shape[0], : tb.size]
         fitted.append(F)
-        E = Yb - F
-        rss += float(np.sum(E**2))
-        nrmse.append(np.sqrt(np.mean(E**2, axis=1)) / np.ptp(Yb, axis=1))
+        E2 = (Yb - F) ** 2
+        rss += float(np.sum(E2))
+        ss = np.sum(E2, axis=1)
+        nrmse.append(np.sqrt(ss / tb.size) / np.ptp(Yb, axis=1))
         sst = np.sum((Yb - Yb.mean(axis=1, keepdims=True)) ** 2, axis=1)
-        r2.append(1.0 - np.sum(E**2, axis=1) / sst)
+        r2.append(1.0 - ss / sst)
         start += Yb.shape[0]
     nrmse, r2 = np.concatenate(nrmse), np.concatenate(r2)
     n_obs = problem.n_samples
@@ -330,19 +409,16 @@ def finish(
     dof = max(n_obs - n_params, 1)
     s2 = rss / dof
 
-    # Reported linear parameters per channel: [Re r_1, Im r_1, ..., (d)] = L theta.
-    N = np.asarray(problem.data["N"])
-    scale = _coefficient_scale(problem)
-    half = np.ones(st.n_basis)
-    half[0 : 2 * j : 2], half[1 : 2 * j : 2] = 0.5, -0.5
-    L = (half * scale)[:, None] * N
     m = beta.shape[0]
     q = st.n_basis
-    full = 2 * j + m * q <= FULL_COVARIANCE_MAX
     if "cov_nn" in out:  # computed in the compiled call (fit_blocks)
         cov_nn, cov_full = out["cov_nn"], out.get("cov_full")
         rank_def = bool(out["rank_deficient"])
     else:
+        # Reported linear parameters per channel: [Re r_1, Im r_1, ..., (d)] = L theta.
+        half = np.ones(q)
+        half[0 : 2 * j : 2], half[1 : 2 * j : 2] = 0.5, -0.5
+        L = (half * _coefficient_scale(problem))[:, None] * np.asarray(problem.data["N"])
         cov_nn, cov_full, rank_def = joint_covariance(
             out["A"],
             out["basis"],
@@ -351,15 +427,15 @@ def finish(
             st.n_groups,
             s2,
             L,
-            full=full,
+            full=2 * j + m * q <= FULL_COVARIANCE_MAX,
         )
     # Order pairs by omega everywhere.
     perm_nl = np.concatenate([order, j + order])
-    cov_nn = cov_nn[np.ix_(perm_nl, perm_nl)]
+    cov_nn = cov_nn.take(perm_nl, 0).take(perm_nl, 1)  # = [np.ix_(perm, perm)], faster
     if cov_full is not None:
         lin = np.concatenate([np.stack([2 * order, 2 * order + 1], 1).ravel(), np.arange(2 * j, q)])
         perm = np.concatenate([perm_nl, (2 * j + np.arange(m)[:, None] * q + lin[None, :]).ravel()])
-        cov_full = cov_full[np.ix_(perm, perm)]
+        cov_full = cov_full.take(perm, 0).take(perm, 1)
 
     status = SolverStatus.parse(int(report.status))
     sigma_max = float(problem.sigma_max) * float(problem.omega_max)
@@ -390,7 +466,7 @@ def finish(
         zero_initial_displacement=not st.static_term,
         zero_initial_velocity=st.zero_velocity,
         static_term=st.static_term,
-        tie_groups=[list(map(int, g)) for g in _tie_groups(problem) if len(g) > 1],
+        tie_groups=_tie_groups(problem),
     )
     extra = dict(info or {})
     extra["sigma_max"] = sigma_max
@@ -434,7 +510,11 @@ def _coefficient_scale(problem: Problem) -> np.ndarray:
 
 
 def _tie_groups(problem: Problem) -> list[list[int]]:
+    """The channels of each coefficient group with more than one member (the ties)."""
+    if problem.structure.group_size == 1:  # no ties
+        return []
     d = problem.data
     members = np.asarray(d["members"])
     mask = np.asarray(d["member_mask"]) > 0
-    return [list(members[u][mask[u]]) for u in range(members.shape[0])]
+    tied = np.count_nonzero(mask, axis=1) > 1
+    return [row[keep].tolist() for row, keep in zip(members[tied], mask[tied], strict=True)]

@@ -93,3 +93,31 @@ class FitFlag(enum.Enum):
         obj.disqualifying = disqualifying
         obj.summary = summary
         return obj
+
+
+class ResidualPairs(enum.Enum):
+    """Whether ``n_pairs="auto"`` may admit an order with *residual pairs*.
+
+    A residual pair (:func:`expfit.diagnostics.residual_pairs`) sits at
+    omega ~ 0, at omega ~ pi/T or decays faster than the sampling resolves:
+    not a mode of the band but the sampled trace of modes above it (aliased
+    modes, the transient of fast ones).  ``REJECT`` (default) treats it like
+    any pair at a bound, as a sign of too many pairs; ``ADMIT`` accepts it
+    when it is well determined (:func:`expfit.order.admissible_with_residual_pairs`).
+    """
+
+    REJECT = "reject"
+    ADMIT = "admit"
+
+    @classmethod
+    def parse(cls, value: object) -> ResidualPairs:
+        """From a member or its value (``"reject"``, ``"admit"``)."""
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(value)
+        except ValueError:
+            raise ValueError(
+                f"residual_pairs must be one of {', '.join(repr(m.value) for m in cls)}, "
+                f"got {value!r}"
+            ) from None

@@ -51,20 +51,20 @@ stay: the 4x4 model is built on them); the poles stay shared.  It checks the
 data's reciprocity; it is not a better model.
 
 The default order is automatic: BIC over 1..``max_pairs``, the search of
-:mod:`expfit.order` with one change, *residual pairs* (:func:`residual_pairs`,
-:func:`order_verdict`).  A pair at omega ~ 0, at omega ~ pi/T or beyond the
-resolvable decay is how a sampled record shows the modes above the band
-(aliased frame modes, the transient of the fast ones); expfit's rule rejects
-every order with such a pair, so the order stopped below them and the kept
-pairs absorbed their deterministic share.  Here such a pair is admitted when
-it is well determined; BIC still prices it.  Residual pairs stay in the model
-(they are part of the fitted H); ``model.info["residual_pairs"]`` lists them.
-Measured effect in ``data/README.md`` ("Peer benchmark", "Rig recordings").
+:mod:`expfit.order` with *residual pairs* admitted
+(``residual_pairs=expfit.ResidualPairs.ADMIT``, :func:`expfit.residual_pairs`).
+A pair at omega ~ 0, at omega ~ pi/T or beyond the resolvable decay is how a
+sampled record shows the modes above the band (aliased frame modes, the
+transient of the fast ones); expfit's default rule rejects every order with
+such a pair, so the order would stop below them and the kept pairs absorb
+their deterministic share.  Here such a pair is admitted when it is well
+determined; BIC still prices it.  Residual pairs stay in the model (they are
+part of the fitted H); ``model.info["residual_pairs"]`` lists them.  Measured
+effect in ``data/README.md`` ("Peer benchmark", "Rig recordings").
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -72,13 +72,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import expfit
-from expfit import FitResult
+from expfit import FitResult, ResidualPairs, residual_pairs
 from expfit.result import order_selection_lines
-from expfit.status import FitFlag
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
 from gqcar.modal import ModalModel
 from gqcar.steptests import INPUT_MODELS, SETTLED_FORCE_MODELS, StepTests, fit_input_history
+from gqcar.uncertainty import model_covariance
 
 __all__ = [
     "DEFAULT_ZERO_INITIAL_VELOCITY",
@@ -87,9 +87,6 @@ __all__ = [
     "Identified",
     "LOW_ORDER_CONSTRAINED",
     "fit_step_tests",
-    "order_verdict",
-    "residual_pairs",
-    "select_order",
 ]
 
 """``settled_force=`` of :func:`fit_step_tests` (a measured input's settled part)."""
@@ -312,8 +309,6 @@ class Identified:
         None (and the build then reports no uncertainty) where the fit has no
         usable covariance, e.g. a rank-deficient Jacobian above the size limit.
         """
-        from gqcar.uncertainty import model_covariance
-
         try:
             return model_covariance(self).to_dict()
         except (ValueError, np.linalg.LinAlgError):
@@ -367,187 +362,6 @@ def _check_order(n_pairs) -> int | str:
     return int(n_pairs)
 
 
-# --------------------------------------------------------------------------- order
-
-
-OMEGA_ZERO_RATIO = 1e-3
-"""omega / (pi/T) below this: a pair on the real axis of the z-plane (as expfit's flag)."""
-OMEGA_NYQUIST_RATIO = 0.98
-"""omega / (pi/T) above this: a pair at the Nyquist frequency (as expfit's flag)."""
-
-
-def residual_pairs(fit: FitResult) -> np.ndarray:
-    """Boolean mask of the fit's *residual pairs*: where a continuous-time mode is not resolved.
-
-    A pair at ``omega ~ 0`` or ``omega ~ pi/T`` (a real z-plane pole, positive or
-    negative) or with a decay beyond expfit's resolution bound
-    (``DECAY_UNRESOLVED_FRACTION * pi / T_min``) is not a mode of the band: it is
-    how the sampled record shows modes above the band -- the reference vehicle's
-    50.5 and 55.3 Hz frame modes alias to 0.5 / 5.3 Hz at T = 0.02 s and to
-    0.99 / 0.89 pi/T at T = 0.01 s, and the fast frame modes leave a transient of a
-    few samples after the step.  Such pairs are the discrete-time counterpart of the
-    residual compliance D: they carry the deterministic share of the modes left out,
-    which D (static) cannot, so that the in-band pairs are not biased by it.
-    """
-    from expfit.diagnostics import DECAY_UNRESOLVED_FRACTION
-
-    dt = max(float(t[1] - t[0]) for t in fit.times)
-    ratio = np.asarray(fit.omega, float) / (np.pi / dt)
-    sigma_max = float(fit.info.get("sigma_max", np.pi / dt))
-    return (
-        (ratio < OMEGA_ZERO_RATIO)
-        | (ratio > OMEGA_NYQUIST_RATIO)
-        | (np.asarray(fit.sigma, float) > DECAY_UNRESOLVED_FRACTION * sigma_max)
-    )
-
-
-_BOUND_FLAGS = frozenset(
-    {
-        FitFlag.OMEGA_AT_ZERO,
-        FitFlag.OMEGA_AT_NYQUIST,
-        FitFlag.DECAY_UNRESOLVED,
-        FitFlag.POORLY_DETERMINED,
-    }
-)
-"""Disqualifying flags that :func:`order_verdict` re-checks pair by pair."""
-
-
-def order_verdict(fit: FitResult) -> tuple[bool, str]:
-    """(admissible, verdict) of one candidate order, residual pairs allowed.
-
-    expfit's rule (``FitResult.admissible``) rejects every pair at a bound of
-    the band, because under noise such a pair is usually a spurious one.  On a
-    record whose modes above the band alias into it, those pairs are not
-    spurious: they are well determined and lower the BIC by orders of
-    magnitude, and rejecting them leaves their share in the in-band pairs (the
-    bias of the default fit on noise-free data/fox, see ``data/README.md``).
-    Here an order is admissible when expfit finds nothing but bound doubts and
-    every pair is determined: each in-band pair's sigma and omega, and each
-    residual pair's sigma (its omega sits at a bound, where a relative
-    standard error means nothing), have a standard error below half the
-    value.  BIC still prices each extra pair, so noise-fitting pairs lose.
-    """
-    bad = sorted((f for f in fit.flags if f.disqualifying and f not in _BOUND_FLAGS), key=str)
-    if bad:
-        return False, "rejected: " + bad[0].summary
-    resid = residual_pairs(fit)
-    sigma, omega = np.asarray(fit.sigma, float), np.asarray(fit.omega, float)
-    loose = (np.asarray(fit.sigma_se) > 0.5 * sigma) | (
-        ~resid & (np.asarray(fit.omega_se) > 0.5 * omega)
-    )
-    if np.any(loose):
-        return False, "rejected: " + FitFlag.POORLY_DETERMINED.summary
-    n = int(np.sum(resid))
-    return True, "admissible" + (f" ({n} residual pair(s))" if n else "")
-
-
-def select_order(fit_order, blocks, max_pairs: int) -> FitResult:
-    """``n_pairs="auto"``: the BIC-best admissible order (:func:`order_verdict`).
-
-    The search of :func:`expfit.order.select_order` (each order from its
-    Appendix B estimate; from the previous optimum plus one pair estimated
-    from its residuals where the estimate finds fewer pairs; stop at a fit to
-    round-off or after two inadmissible orders in a row) with
-    :func:`order_verdict` in place of ``FitResult.admissible``.
-    """
-    from expfit.estimate import initial_estimate
-    from expfit.order import EXACT_RTOL
-
-    if not isinstance(max_pairs, int) or max_pairs < 1:
-        raise InputError(f"max_pairs must be a positive integer, got {max_pairs!r}")
-    max_pairs = min(max_pairs, (min(t.size for t, _ in blocks) - 2) // 2)
-    single = len(blocks) == 1
-
-    def estimate(bl, j):
-        return initial_estimate(bl[0][0] if single else bl, bl[0][1] if single else None, j)
-
-    energy = sum(float(np.sum(Y**2)) for _, Y in blocks)
-    results: list[FitResult] = []
-    rows: list[dict] = []
-    for j in range(1, max_pairs + 1):
-        how, start = "Appendix B estimate", None
-        est = estimate(blocks, j)
-        if est.sigma.size >= j:
-            start = (np.asarray(est.sigma[:j]), np.asarray(est.omega[:j]))
-        elif results:
-            prev = results[-1]
-            try:
-                extra = estimate(
-                    [(t, R) for (t, _), R in zip(blocks, prev.residuals, strict=True)], 1
-                )
-            except ValueError:
-                break
-            if extra.sigma.size == 0:
-                break  # neither the data nor the residual show another mode
-            how = "previous order + residual pair"
-            start = (np.r_[prev.sigma, extra.sigma[:1]], np.r_[prev.omega, extra.omega[:1]])
-        try:
-            res = fit_order(j, start)
-        except ValueError as err:  # too many parameters for the record
-            rows.append(
-                dict(
-                    n_pairs=j,
-                    rss=np.nan,
-                    bic=np.nan,
-                    aic=np.nan,
-                    max_nrmse=np.nan,
-                    verdict=f"rejected: {err}",
-                    chosen=False,
-                    persistent=0,
-                    flags=[],
-                    admissible=False,
-                )
-            )
-            break
-        n, rss, k = res.n_observations, 2.0 * res.cost, res.n_parameters
-        loglik = n * np.log(max(rss, 1e-300) / n)
-        ok, verdict = order_verdict(res)
-        if start is None:
-            ok, verdict = False, "rejected: the Appendix B estimate found no pair"
-        rows.append(
-            dict(
-                n_pairs=j,
-                rss=rss,
-                bic=float(loglik + k * np.log(n)),
-                aic=float(loglik + 2 * k),
-                max_nrmse=float(np.max(res.nrmse)),
-                verdict=verdict,
-                chosen=False,
-                persistent=0,
-                start=how,
-                flags=sorted(f.value for f in res.flags),
-                admissible=ok,
-                residual_pairs=int(np.sum(residual_pairs(res))),
-            )
-        )
-        results.append(res)
-        if rss <= EXACT_RTOL * energy:
-            break
-        if len(rows) >= 2 and not (rows[-1]["admissible"] or rows[-2]["admissible"]):
-            break
-    for a in range(len(results) - 1):
-        pa, pb = results[a].poles, results[a + 1].poles
-        rows[a]["persistent"] = int(sum(np.min(np.abs(pb - p) / abs(p)) < 0.05 for p in pa))
-    admissible = [i for i in range(len(results)) if rows[i]["admissible"]]
-    warn: tuple[str, ...] = ()
-    if admissible:
-        best = min(admissible, key=lambda i: rows[i]["bic"])
-    else:
-        best, warn = 0, ("no order was admissible; the order-1 fit is returned",)
-    rows[best]["chosen"] = True
-    chosen = results[best]
-    note = (
-        f"n_pairs='auto' chose j={chosen.n_pairs} by BIC among admissible orders "
-        f"{[rows[i]['n_pairs'] for i in admissible]} (residual pairs allowed)"
-    )
-    return dataclasses.replace(
-        chosen,
-        order_selection=tuple(rows),
-        warnings=warn + tuple(chosen.warnings),
-        info={**chosen.info, "order_selection": note},
-    )
-
-
 def _full_from_half(rows: dict[str, np.ndarray]) -> np.ndarray:
     """The 4x4 [excited, point, ...] array from the FL and RL rows (section 9).
 
@@ -586,7 +400,7 @@ def fit_step_tests(
     Args:
         tests: four tests (FL, FR, RL, RR) or FL and RL only.
         n_pairs: number j of pairs, or ``"auto"`` (default; BIC with residual pairs
-            admitted, :func:`select_order`).
+            admitted, :mod:`expfit.order`).
         input: ``"measured"`` (default): each test's recorded force history is the
             input (an ideal-step test is fitted to the ideal step); ``"step"``:
             every force is taken as an ideal step of its nominal size.
@@ -617,6 +431,10 @@ def fit_step_tests(
             that is neither four tests nor FL+RL.
     """
     n_pairs = _check_order(n_pairs)
+    if n_pairs == "auto" and (
+        isinstance(max_pairs, bool) or not isinstance(max_pairs, int) or max_pairs < 1
+    ):
+        raise InputError(f"max_pairs must be a positive integer, got {max_pairs!r}")
     if settled_force not in SETTLED_FORCE_MODELS:
         raise InputError(
             f"settled_force must be one of {', '.join(SETTLED_FORCE_MODELS)}, got {settled_force!r}"
@@ -693,22 +511,17 @@ def fit_step_tests(
 
     single = len(t_blocks) == 1
 
-    def fit_order(j: int, initial=None) -> FitResult:
-        return expfit.fit(
-            t_blocks[0] if single else t_blocks,
-            y_blocks[0] if single else y_blocks,
-            n_pairs=j,
-            inputs=(u_blocks[0] if single else u_blocks) if any_measured else None,
-            static_term=static_term,
-            zero_initial_velocity=zv,
-            tie_groups=tie_groups,
-            initial=initial,
-        )
-
-    if n_pairs == "auto":
-        result = select_order(fit_order, list(zip(t_blocks, y_blocks, strict=True)), max_pairs)
-    else:
-        result = fit_order(n_pairs)
+    result = expfit.fit(
+        t_blocks[0] if single else t_blocks,
+        y_blocks[0] if single else y_blocks,
+        n_pairs=n_pairs,
+        inputs=(u_blocks[0] if single else u_blocks) if any_measured else None,
+        static_term=static_term,
+        zero_initial_velocity=zv,
+        tie_groups=tie_groups,
+        max_pairs=max_pairs,
+        residual_pairs=ResidualPairs.ADMIT,
+    )
 
     r = np.asarray(result.residues, complex)  # (m, j) per newton
     d = np.asarray(result.static, float)  # (m,)

@@ -36,20 +36,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from gqcar.corners import FRONT_REAR, corner_index
-from gqcar.lti.modes import HOP_BAND_HZ, HOP_MAX_DAMPING, Mode, modes_of
-from gqcar.lti.modes import wheel_hop_mode as _wheel_hop_mode
+from gqcar.lti.modes import HOP_BAND_HZ, HOP_MAX_DAMPING, wheel_hop_mode
 from gqcar.lti.statespace import StateSpace
 from gqcar.params import N_PER_MM, CarParameters
 
 __all__ = [
     "PAPER_SPRUNG_MASS_KG",
-    "Mode",
     "QuarterCar",
-    "modes_of",
     "wheel_hop_eq26_damping",
     "wheel_hop_eq27_hz",
     "wheel_hop_from_poles",
-    "wheel_hop_mode",
 ]
 
 PAPER_SPRUNG_MASS_KG = 548.0 / 4.0
@@ -182,24 +178,14 @@ def wheel_hop_eq26_damping(
     return c / (2.0 * math.sqrt(k * unsprung_mass_kg))
 
 
-def wheel_hop_mode(
-    sys_or_poles: StateSpace | np.ndarray,
-    band_hz: tuple[float, float] = HOP_BAND_HZ,
-    max_damping: float = HOP_MAX_DAMPING,
-) -> Mode:
-    """The fastest pole pair in ``band_hz`` with damping below ``max_damping`` (section 10.2).
-
-    :func:`gqcar.lti.modes.wheel_hop_mode` without an estimate.  For the
-    6th-order G_red of Appendix C it gives 11.81 Hz, zeta 0.115 (Table 4's
-    11.8 Hz).  ``NoWheelHopError`` (a ValueError) when no pair qualifies.
-    """
-    return _wheel_hop_mode(sys_or_poles, None, band_hz, max_damping)
-
-
 def wheel_hop_from_poles(
     sys_or_poles: StateSpace | np.ndarray,
     band_hz: tuple[float, float] = HOP_BAND_HZ,
     max_damping: float = HOP_MAX_DAMPING,
 ) -> float:
-    """Wheel-hop natural frequency in Hz of :func:`wheel_hop_mode`."""
-    return wheel_hop_mode(sys_or_poles, band_hz, max_damping).frequency_hz
+    """Wheel-hop natural frequency in Hz: the fastest pole pair in ``band_hz`` with damping
+    below ``max_damping`` (:func:`gqcar.lti.modes.wheel_hop_mode` without an estimate).
+
+    ``NoWheelHopError`` (a ValueError) when no pair qualifies.
+    """
+    return wheel_hop_mode(sys_or_poles, None, band_hz, max_damping).frequency_hz

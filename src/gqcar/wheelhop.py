@@ -20,18 +20,16 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gqcar.build import BuildFlag, build
 from gqcar.corners import FRONT_REAR, corner_index
 from gqcar.io.car_toml import apply_override, get_value
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar
-
-if TYPE_CHECKING:  # gqcar.build loads JAX; the table's types need it only for checking
-    from gqcar.build import BuildFlag
+from gqcar.study import run_study
 
 SCALES = (0.75, 1.0, 1.25)
 """Table 4: 75, 100 and 125 % of the baseline unsprung mass."""
@@ -61,8 +59,6 @@ class WheelHopRow:
     @property
     def hop_missing(self) -> bool:
         """G_red kept another mode instead of the hop (:attr:`BuildFlag.NO_HOP_PAIR`)."""
-        from gqcar.build import BuildFlag
-
         return BuildFlag.NO_HOP_PAIR in self.flags
 
 
@@ -86,9 +82,6 @@ def wheel_hop_table(
             (e.g. :func:`gqcar.reference.fox_like`), or None.
         order: reduced-model order (the paper: 6).
     """
-    from gqcar.build import build
-    from gqcar.study import run_study
-
     key = f"unsprung.mass_kg.{FRONT_REAR[corner_index(wheel)]}"
     base = get_value(car, key)
     values = [base * s for s in scales]

@@ -12,7 +12,7 @@ G(s) that every identified model is checked against.  One job per module:
 
 from gqcar.reference.design import FOX_DESIGN, FrameDesign, RigidBody
 from gqcar.reference.force import IDEAL_STEP, ActuatorForce, with_noise
-from gqcar.reference.modes import Mode, format_modes
+from gqcar.reference.modes import VehicleMode, format_modes
 from gqcar.reference.vehicle import ReferenceVehicle, build_reference, fox_like, soft_frame_like
 
 __all__ = [
@@ -22,9 +22,9 @@ __all__ = [
     "with_noise",
     "FOX_DESIGN",
     "FrameDesign",
-    "Mode",
     "ReferenceVehicle",
     "RigidBody",
+    "VehicleMode",
     "build_reference",
     "fox_like",
     "format_modes",

@@ -1,10 +1,11 @@
 """Modes of the reference vehicle: complex eigenpairs, their names, and the wheel hop.
 
-A :class:`Mode` is a complex-conjugate eigenvalue pair of the damped structure
-(``Im lambda > 0`` kept) with its shape at B1..B4 and over every DOF
-(:func:`classify_modes`, from :func:`gqcar.reference.secondorder.modal_realisation`).
+A :class:`VehicleMode` is a pole pair of the damped structure (a
+:class:`gqcar.lti.modes.Mode`, ``Im lambda > 0`` kept) with its shape at B1..B4
+and over every DOF and its name (:func:`classify_modes`, from
+:func:`gqcar.reference.secondorder.modal_realisation`).
 
-Names (:attr:`Mode.kind`):
+Names (:attr:`VehicleMode.kind`):
 
 * a **body mode** has most (> 1/2) of its strain energy outside the frame, in
   the suspension springs; it is named after the pattern of B1..B4
@@ -29,12 +30,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from gqcar.lti.modes import Mode
 from gqcar.reference.assembly import DOF_PER_NODE, mirror_index
 from gqcar.reference.secondorder import modal_realisation
 
 __all__ = [
     "PATTERNS",
-    "Mode",
+    "VehicleMode",
     "classify_modes",
     "format_modes",
     "kinetic_energy_fractions",
@@ -53,36 +55,54 @@ PATTERNS: dict[str, np.ndarray] = {
 
 
 @dataclass(frozen=True, eq=False)
-class Mode:
-    """One vibration mode (a complex-conjugate eigenvalue pair, Im > 0 kept).
+class VehicleMode:
+    """One vibration mode of the reference vehicle: a pole pair with its shape and name.
 
     Attributes:
-        frequency_hz: undamped natural frequency ``|lambda| / 2 pi``.
-        omega_rad_s: damped angular frequency ``Im lambda``.
-        sigma_per_s: decay rate ``-Re lambda`` (the paper's sigma).
-        damping_ratio: ``-Re lambda / |lambda|``.
+        pair: the pole pair (:class:`gqcar.lti.modes.Mode`: natural frequency,
+            damping ratio, pole ``lambda`` with ``Im lambda > 0``).
         shape: (4,) complex displacement at B1..B4; the largest entry is 1.
         kind: ``"heave"``, ``"pitch"``, ``"roll"``, ``"warp"`` for body modes
             (most of the strain energy in the suspension springs), ``"frame torsion"``
             / ``"frame bending"`` for frame modes (antisymmetric / symmetric about
             the centre line), ``"wheel hop"`` for modes dominated by an unsprung mass.
         frame_energy_fraction: frame strain energy / total strain energy.
-        eigenvalue: ``lambda`` (rad/s).
         dof_shape: the full complex mode shape over the model DOFs (same scaling).
     """
 
-    frequency_hz: float
-    omega_rad_s: float
-    sigma_per_s: float
-    damping_ratio: float
+    pair: Mode
     shape: np.ndarray
     kind: str
     frame_energy_fraction: float
-    eigenvalue: complex
     dof_shape: np.ndarray = field(repr=False)
 
+    @property
+    def frequency_hz(self) -> float:
+        """Undamped natural frequency ``|lambda| / 2 pi``."""
+        return self.pair.frequency_hz
 
-def format_modes(modes: Sequence[Mode], max_frequency_hz: float | None = None) -> str:
+    @property
+    def damping_ratio(self) -> float:
+        """``-Re lambda / |lambda|``."""
+        return self.pair.damping_ratio
+
+    @property
+    def sigma_per_s(self) -> float:
+        """Decay rate ``-Re lambda`` (the paper's sigma)."""
+        return self.pair.sigma_per_s
+
+    @property
+    def omega_rad_s(self) -> float:
+        """Damped angular frequency ``Im lambda``."""
+        return self.pair.omega_rad_s
+
+    @property
+    def eigenvalue(self) -> complex:
+        """``lambda`` (rad/s), ``Im lambda > 0``."""
+        return self.pair.pole
+
+
+def format_modes(modes: Sequence[VehicleMode], max_frequency_hz: float | None = None) -> str:
     """A fixed-width table of modes (for reports and test output)."""
     lines = [
         f"{'kind':<14} {'f_n Hz':>8} {'zeta':>7} {'sigma 1/s':>10} {'omega rad/s':>12} "
@@ -108,7 +128,7 @@ def classify_modes(
     b_dofs: Sequence[int],
     node_xy_m: np.ndarray,
     max_frequency_hz: float | None = None,
-) -> list[Mode]:
+) -> list[VehicleMode]:
     """The oscillatory modes of ``M q'' + C q' + K q = 0``, named, sorted by frequency.
 
     ``K_frame`` is the frame's share of ``K`` (its leading block; the rest, e.g. the
@@ -130,7 +150,7 @@ def classify_modes(
     n_frame = DOF_PER_NODE * xy.shape[0]
     w_idx = np.arange(0, n_frame, DOF_PER_NODE)
     mirror = mirror_index(xy)
-    modes: list[Mode] = []
+    modes: list[VehicleMode] = []
     for j in order:
         lj = complex(lam[j])
         f = abs(lj) / (2 * np.pi)
@@ -154,22 +174,18 @@ def classify_modes(
             anti = np.linalg.norm(w - w[mirror])
             kind = "frame bending" if sym >= anti else "frame torsion"
         modes.append(
-            Mode(
-                frequency_hz=f,
-                omega_rad_s=lj.imag,
-                sigma_per_s=-lj.real,
-                damping_ratio=-lj.real / abs(lj),
+            VehicleMode(
+                pair=Mode.from_pole(lj),
                 shape=b.copy(),
                 kind=kind,
                 frame_energy_fraction=frac,
-                eigenvalue=lj,
                 dof_shape=phi,
             )
         )
     return modes
 
 
-def kinetic_energy_fractions(mode: Mode, M: np.ndarray, masses: np.ndarray) -> np.ndarray:
+def kinetic_energy_fractions(mode: VehicleMode, M: np.ndarray, masses: np.ndarray) -> np.ndarray:
     """Share of the mode's kinetic energy in each of the last ``len(masses)`` DOFs.
 
     Those DOFs are point masses ``masses`` (the full car's unsprung masses).
@@ -179,7 +195,9 @@ def kinetic_energy_fractions(mode: Mode, M: np.ndarray, masses: np.ndarray) -> n
     return masses * np.abs(phi[-k:]) ** 2 / float(np.real(np.conj(phi) @ M @ phi))
 
 
-def label_wheel_hop(modes: Sequence[Mode], M: np.ndarray, unsprung_mass_kg) -> list[Mode]:
+def label_wheel_hop(
+    modes: Sequence[VehicleMode], M: np.ndarray, unsprung_mass_kg
+) -> list[VehicleMode]:
     """``kind = "wheel hop"`` where more than half the kinetic energy is in the unsprung masses.
 
     ``M`` the full car's mass matrix with the four unsprung masses as its last DOFs.
@@ -192,8 +210,8 @@ def label_wheel_hop(modes: Sequence[Mode], M: np.ndarray, unsprung_mass_kg) -> l
 
 
 def wheel_hop_mode_of(
-    modes: Sequence[Mode], M: np.ndarray, unsprung_mass_kg, corner_index: int
-) -> Mode:
+    modes: Sequence[VehicleMode], M: np.ndarray, unsprung_mass_kg, corner_index: int
+) -> VehicleMode:
     """The mode with the largest share of its kinetic energy in unsprung mass ``corner_index``."""
     mu = np.asarray(unsprung_mass_kg, dtype=float)
     return max(modes, key=lambda md: kinetic_energy_fractions(md, M, mu)[corner_index])

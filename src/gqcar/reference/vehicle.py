@@ -50,7 +50,7 @@ from gqcar.params import CarParameters, Suspension, paper_baseline
 from gqcar.reference.assembly import DOF_PER_NODE, assemble, rigid_modes
 from gqcar.reference.design import FOX_DESIGN, FrameDesign
 from gqcar.reference.force import ActuatorForce
-from gqcar.reference.modes import Mode, classify_modes, label_wheel_hop, wheel_hop_mode_of
+from gqcar.reference.modes import VehicleMode, classify_modes, label_wheel_hop, wheel_hop_mode_of
 from gqcar.reference.secondorder import as_s, dynamic_solve, second_order_state_space
 from gqcar.steptests import StepTest, StepTests
 
@@ -357,7 +357,7 @@ class ReferenceVehicle:
 
     def modes(
         self, suspension: Suspension | None = None, max_frequency_hz: float | None = None
-    ) -> list[Mode]:
+    ) -> list[VehicleMode]:
         """Modes of the vehicle on its suspension (to a fixed ground), sorted by frequency.
 
         Only oscillatory modes (complex pairs) are listed. With the modal frame
@@ -374,7 +374,7 @@ class ReferenceVehicle:
 
     def full_car_modes(
         self, car: CarParameters, max_frequency_hz: float | None = None
-    ) -> list[Mode]:
+    ) -> list[VehicleMode]:
         """Modes of the full car (``car.suspension``, unsprung masses, tyres to a fixed ground).
 
         A mode is called ``"wheel hop"`` when more than half of its kinetic energy
