@@ -1,6 +1,15 @@
 """Peer benchmark: the default ``gqcar fit`` against ERA, BOPDMD, LSCE and a scipy VarPro.
 
     .venv/bin/python benchmarks/bench_peers.py [--quick] [-o benchmarks/results_peers.json]
+    .venv/bin/python benchmarks/bench_peers.py --mc 10 --only "fox 200 Hz noisy" --merge
+
+``--mc N``: Monte Carlo over N noise seeds (0 .. N-1) of the noisy recordings (a single
+draw cannot tell a method's bias from its luck): the gqcar fit at the fixed order
+``--mc-order`` (default 4, the order the default chose on those recordings), ERA at
+the same order, and a diagnostic least-squares fit with rank-one residue matrices
+(:func:`run_varpro_rank1`, started from the gqcar fit's poles); signed relative errors
+of each body mode, their mean (with its standard error), median and rms over the
+seeds (``results_peers.json``, ``monte_carlo``).
 
 Recordings of the reference vehicle (:mod:`gqcar.reference`, sampled exactly), all four
 step tests of 1 kN:
@@ -215,6 +224,54 @@ def run_varpro(tests, j, t_start=0.0):
     return -sig + 1j * np.abs(om)
 
 
+def _takagi_rank1(C: np.ndarray) -> np.ndarray:
+    """psi with psi psi^T the best rank-one symmetric approximation of the symmetric C."""
+    C = 0.5 * (C + C.T)
+    U, S, _ = np.linalg.svd(C)
+    u = U[:, 0]
+    c = np.conj(u) @ C @ np.conj(u)  # = S[0] e^{2 i theta} for psi = sqrt(S0) e^{i theta} u
+    return np.sqrt(S[0]) * np.exp(0.5j * np.angle(c)) * u
+
+
+def run_varpro_rank1(tests, j, t_start=0.0, start=None):
+    """Shared poles with *rank-one* symmetric residue matrices (a diagnostic model).
+
+    ``y_ep(t) = d_ep + sum_k Re(psi_ke psi_kp e^{p_k t})``: the step response of a
+    reciprocal linear system with distinct poles, whose residue matrix of mode k is
+    ``phi_k phi_k^T / a_k`` (rank one, symmetric; the complex scale is absorbed in psi).
+    The textbook VarPro (and gqcar's fit) give every channel its own residue; ERA's
+    minimal realisation imposes rank one.  Least squares over (sigma, omega, psi) with
+    the constants d eliminated (their projection), started from the textbook VarPro's
+    poles and the rank-one (Takagi) part of the residues fitted linearly at those poles.
+    """
+    from scipy.optimize import least_squares
+
+    t, Y = step_per_newton(tests)
+    scale = np.max(np.abs(Y))
+    Y = Y / scale
+    p0 = run_varpro(tests, j) if start is None else np.asarray(start, complex)
+    p0 = p0[np.argsort(p0.imag)][:j]
+    # linear fit of free complex coefficients at the start poles, channel by channel
+    E = np.exp(np.outer(t, p0))
+    A = np.hstack([np.ones((t.size, 1)), E.real, -E.imag])
+    coef, *_ = np.linalg.lstsq(A, Y.reshape(16, -1).T, rcond=None)
+    Cc = (coef[1 : 1 + j] + 1j * coef[1 + j :]).T.reshape(4, 4, j)
+    psi0 = np.stack([_takagi_rank1(Cc[:, :, k]) for k in range(j)])  # (j, 4)
+    x0 = np.r_[np.log(-p0.real), p0.imag, psi0.real.ravel(), psi0.imag.ravel()]
+    Yc = Y - Y.mean(axis=2, keepdims=True)
+
+    def res(x):
+        p = -np.exp(x[:j]) + 1j * x[j : 2 * j]
+        psi = (x[2 * j : 6 * j] + 1j * x[6 * j :]).reshape(j, 4)
+        M = np.einsum("ke,kp->kep", psi, psi)
+        model = np.einsum("kep,kt->ept", M, np.exp(np.outer(p, t))).real
+        r = Yc - (model - model.mean(axis=2, keepdims=True))
+        return r.ravel()
+
+    sol = least_squares(res, x0, method="lm", xtol=1e-12, ftol=1e-14)
+    return -np.exp(sol.x[:j]) + 1j * np.abs(sol.x[j : 2 * j])
+
+
 METHODS = {
     "gqcar default": None,
     "ERA (python-control)": run_era,
@@ -239,6 +296,98 @@ def body_errors(poles: np.ndarray, vehicle) -> tuple[float, float]:
     return max(es), max(ew)
 
 
+MC_CASES = {
+    "fox 200 Hz noisy": lambda: fox_like(),
+    "soft frame noisy": lambda: soft_frame_like(12.0),
+}
+MODE_NAMES = ("roll", "heave", "pitch")
+
+
+def signed_body_errors(poles: np.ndarray, vehicle) -> np.ndarray:
+    """(3, 2) signed relative errors (sigma, omega) of roll, heave, pitch, nearest-pole matched."""
+    p = np.asarray(poles, complex)
+    p = p[(p.imag > 0) & (p.real < 0) & np.isfinite(p)]
+    out = np.full((3, 2), np.nan)
+    for i, m in enumerate(vehicle.modes()[:3]):
+        if p.size:
+            q = p[int(np.argmin(np.abs(p - m.eigenvalue)))]
+            out[i] = (-q.real / m.sigma_per_s - 1.0, q.imag / m.omega_rad_s - 1.0)
+    return out
+
+
+def _summary(e: np.ndarray) -> dict:
+    """Statistics over seeds of (seeds, 3, 2) signed errors, in %."""
+    e = 100.0 * np.asarray(e, float)
+    worst = np.max(np.abs(e), axis=1)  # (seeds, 2): the table's metric per seed
+    n = e.shape[0]
+    return {
+        "mean_pct": np.mean(e, axis=0).tolist(),
+        "mean_se_pct": (np.std(e, axis=0, ddof=1) / np.sqrt(n)).tolist(),
+        "rms_pct": np.sqrt(np.mean(e**2, axis=0)).tolist(),
+        "median_abs_pct": np.median(np.abs(e), axis=0).tolist(),
+        "worst_mean_pct": np.mean(worst, axis=0).tolist(),
+        "worst_median_pct": np.median(worst, axis=0).tolist(),
+        "per_seed_pct": e.tolist(),
+    }
+
+
+def monte_carlo(names, n_seeds: int, j: int) -> dict:
+    """Signed body-mode errors of the gqcar fit at order j and of ERA over noise seeds."""
+    out = {}
+    for name in names:
+        vehicle = MC_CASES[name]()
+        errs = {"gqcar (j fixed)": [], "ERA (python-control)": [], "VarPro rank-one": []}
+        times = {k: 0.0 for k in errs}
+        for seed in range(n_seeds):
+            tests = _recording(vehicle, 0.005, 2.0, 1e-3, seed=seed)
+            t0 = time.perf_counter()
+            poles = fit_step_tests(tests, j).fit.poles
+            times["gqcar (j fixed)"] += time.perf_counter() - t0
+            errs["gqcar (j fixed)"].append(signed_body_errors(poles, vehicle))
+            t0 = time.perf_counter()
+            errs["ERA (python-control)"].append(signed_body_errors(run_era(tests, j), vehicle))
+            times["ERA (python-control)"] += time.perf_counter() - t0
+            t0 = time.perf_counter()
+            p1 = run_varpro_rank1(tests, j, start=poles)
+            times["VarPro rank-one"] += time.perf_counter() - t0
+            errs["VarPro rank-one"].append(signed_body_errors(p1, vehicle))
+            print(f"mc {name} seed {seed} done", flush=True)
+        out[name] = {
+            "j": j,
+            "seeds": n_seeds,
+            "methods": {k: {**_summary(v), "time_s_total": times[k]} for k, v in errs.items()},
+        }
+    return out
+
+
+def mc_table(mc: dict) -> str:
+    """Mean +- SE and median |e| per body mode (sigma / omega, %) for each method."""
+    lines = []
+    for name, case in mc.items():
+        lines.append(f"{name}: {case['seeds']} seeds, j = {case['j']}")
+        lines.append(
+            f"{'method':<22} {'quantity':<12}"
+            + "".join(f" | {m + ' sigma':>16} {m + ' omega':>16}" for m in MODE_NAMES)
+            + " | worst sigma  worst omega"
+        )
+        for meth, r in case["methods"].items():
+            mean, se = np.array(r["mean_pct"]), np.array(r["mean_se_pct"])
+            med = np.array(r["median_abs_pct"])
+            rms = np.array(r["rms_pct"])
+            cells = "".join(
+                f" | {mean[i, 0]:+7.3f}+-{se[i, 0]:6.3f} {mean[i, 1]:+7.3f}+-{se[i, 1]:6.3f}"
+                for i in range(3)
+            )
+            wm = r["worst_mean_pct"]
+            lines.append(f"{meth:<22} {'mean+-SE':<12}{cells} | {wm[0]:11.3f} {wm[1]:11.3f}")
+            cells = "".join(f" | {med[i, 0]:16.3f} {med[i, 1]:16.3f}" for i in range(3))
+            wd = r["worst_median_pct"]
+            lines.append(f"{'':<22} {'median |e|':<12}{cells} | {wd[0]:11.3f} {wd[1]:11.3f}")
+            cells = "".join(f" | {rms[i, 0]:16.3f} {rms[i, 1]:16.3f}" for i in range(3))
+            lines.append(f"{'':<22} {'rms':<12}{cells} |")
+    return "\n".join(lines)
+
+
 def _timed(fn, *args, **kw):
     best, out = np.inf, None
     for _ in range(2):
@@ -261,7 +410,21 @@ def main(argv=None) -> dict:
         "--add", nargs="*", default=(), help="with --merge: also take the recordings of these files"
     )
     ap.add_argument("-o", "--output", default=str(HERE / "results_peers.json"))
+    ap.add_argument("--mc", type=int, default=0, help="Monte Carlo over this many noise seeds")
+    ap.add_argument("--mc-order", type=int, default=4, help="order j of the Monte Carlo fits")
     args = ap.parse_args(argv)
+    if args.mc:
+        names = list(MC_CASES) if args.only is None else [n.strip() for n in args.only.split(",")]
+        mc = monte_carlo(names, args.mc, args.mc_order)
+        out = Path(args.output)
+        old = json.loads(out.read_text()) if out.exists() else {}
+        if args.merge:
+            mc = {**old.get("monte_carlo", {}), **mc}
+        old["monte_carlo"] = mc
+        old["monte_carlo_table"] = mc_table(mc)
+        print(old["monte_carlo_table"])
+        out.write_text(json.dumps(old, indent=1, default=float) + "\n")
+        return old
 
     results: dict = {"cases": {}, "metric": "worst relative error over roll, heave, pitch"}
     todo = cases(args.quick)

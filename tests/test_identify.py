@@ -193,3 +193,24 @@ def test_bad_order(fox):
 
 def test_merge_groups():
     assert _merge_groups([[1, 4], [4, 7], [2, 3]]) == [[1, 4, 7], [2, 3]]
+
+
+def test_rise_inside_one_sample_is_reported():
+    """A force that rises from 10 % to 90 % between two samples (5 ms rise at 100 Hz) cannot
+    be timed from the samples (the hold takes the ramp's middle): the fit records which
+    tests and says how far |H| may be off; a rise spanning samples (25 ms) says nothing."""
+    import dataclasses
+
+    from gqcar.validation import RECORDINGS
+
+    ref = fox_like()
+    rec = dataclasses.replace(RECORDINGS[0], duration_s=1.0)
+    assert rec.rate_hz == 100.0 and rec.rise_time_s <= 0.5 / rec.rate_hz  # inside one sample
+    fast = fit_step_tests(rec.tests(ref), 3)
+    assert fast.model.info["rise_unresolved"] == ["FL", "FR", "RL", "RR"]
+    (note,) = [n for n in fast.notes if "between two samples" in n]
+    in_band = fast.model.omega[~np.isin(np.arange(3), fast.model.info["residual_pairs"])]
+    assert f"{100 * in_band.max() * 0.01 / 2:.2g} %" in note  # omega dt / 2
+    slow = fit_step_tests(dataclasses.replace(rec, rise_time_s=0.025).tests(ref), 3)
+    assert slow.model.info["rise_unresolved"] == []
+    assert not any("between two samples" in n for n in slow.notes)

@@ -21,7 +21,9 @@ from gqcar.steptests import (
     StepTest,
     StepTests,
     analyse_force,
+    fit_input_history,
     force_noise_N,
+    line_start,
 )
 
 F = 1000.0
@@ -324,3 +326,91 @@ def test_force_stats_to_dict():
         },
         abs=1e-9,
     )
+
+
+# --------------------------------------------------------------------------- the settled line
+#
+# Where the settled force's straight line replaces the samples (line_start): a window of
+# W samples passes the whiteness test when sum (r / sigma)^2 <= q, the chi-square
+# quantile at LINE_ALPHA / m (m windows).  A bias b constant over a window raises the
+# expected sum by W b^2 / sigma^2, so a bias that passes is at most about
+# sigma sqrt((q - W) / W) = 1.5-1.7 sigma (W = 10-15, m = 40-80, LINE_ALPHA = 1e-3) as an
+# rms over the window; the peak of a ringing is up to sqrt(2) times its rms: 2.5 sigma
+# bounds what the line may leave out.
+LEFT_OUT = 2.5
+
+
+def _line_test(t, f, noise_N):
+    return StepTest("FL", t, np.zeros((4, t.size)), f, force_noise_N=noise_N)
+
+
+def test_line_waits_for_the_actuator_ringing():
+    """10 % overshoot (zeta = 0.59), 30 ms rise at 500 Hz, 0.3 % load-cell noise: the
+    ringing F e^{-zeta wn t} / sqrt(1 - zeta^2) (closed form, an upper bound of the
+    deviation from the settled level) is still over 3 sigma at the reader's settled
+    point; the line starts only once it is below what a window can tell from noise."""
+    rise, over, sigma = 0.03, 0.10, 3e-3 * F
+    zeta, wn = actuator(rise, over)
+
+    def envelope(t):
+        return F * np.exp(-zeta * wn * t) / math.sqrt(1 - zeta**2)
+
+    for seed in range(10):
+        t, f = hydraulic(500.0, rise, over, sag=0.0, seed=seed)
+        test = _line_test(t, f, sigma)
+        k = line_start(test)
+        assert envelope(test.force_stats.settled_from_s) > 3 * sigma
+        assert envelope(t[k]) < LEFT_OUT * sigma, (seed, t[k])
+        assert k < t.size // 2  # and the line is used: most of the record is settled
+        u = fit_input_history(test)
+        np.testing.assert_array_equal(u[:k], f[:k])
+        true = F * second_order(t, zeta, wn)
+        assert np.max(np.abs(u - true)[k:]) < LEFT_OUT * sigma
+
+
+def test_line_start_false_alarms_are_rare():
+    """White noise about an exact line (a critically damped-like rise, rung down by
+    1e-5 of the step at the settled point, and a linear sag): the line starts at the
+    reader's settled point except with probability at most LINE_ALPHA per test (less:
+    the reader's sigma is the larger of the one given and its own estimate).  200
+    tests: Poisson(0.2) at most, P(more than 3) = 6e-5."""
+    late = 0
+    for seed in range(200):
+        t, f = hydraulic(200.0, 0.01, 1e-4, sag=0.03, seed=seed)
+        test = _line_test(t, f, 3e-3 * F)
+        k0 = int(np.searchsorted(t, test.force_stats.settled_from_s - 1e-9))
+        late += line_start(test) != k0
+    assert late <= 3
+
+
+def test_curved_sag_is_fed_as_its_samples():
+    """A quadratic sag of 10 % over the record is no line: its residual about the chord
+    (up to 1.25 % of the step, 4 sigma) fails the windows at the record's end, so the
+    samples are fed throughout (a line there would be a coloured input error)."""
+    t, f = hydraulic(200.0, 0.02, 0.05, sag=0.0, seed=4)
+    f = f * (1.0 - 0.10 * (t / T) ** 2)
+    test = _line_test(t, f, 3e-3 * F)
+    assert line_start(test) == t.size
+    np.testing.assert_array_equal(fit_input_history(test), f)
+    assert line_start(_line_test(t, f / (1.0 - 0.10 * (t / T) ** 2), 3e-3 * F)) < t.size // 2
+
+
+def test_noise_free_force_is_fed_as_its_samples():
+    """No noise to average: the samples are exact, the line would only add its misfit."""
+    t, f = hydraulic(200.0, 0.02, 0.05, noise=0.0)
+    zeta, wn = actuator(0.02, 0.05)
+    exact = F * second_order(t, zeta, wn) * (1 - 0.03 * t / T)
+    test = StepTest("FL", t, np.zeros((4, t.size)), exact)
+    if test.force_stats.noise_N == 0.0:
+        assert line_start(test) == t.size
+    np.testing.assert_allclose(fit_input_history(test), exact, rtol=0, atol=1e-9 * F)
+
+
+def test_rise_inside_one_sample_is_not_resolved():
+    """5 ms rise (critically damped-like) at 100 Hz: 0 at t = 0, 99 % at 10 ms, no sample
+    inside the rise; at 1 kHz the same force has samples at 10-90 %."""
+    for fs, resolved in ((100.0, False), (1000.0, True)):
+        t, f = hydraulic(fs, 0.005, 1e-4, sag=0.0, noise=0.0)
+        assert StepTest("FL", t, np.zeros((4, t.size)), f).rise_resolved is resolved
+    t = grid(100.0)
+    assert StepTest("FL", t, np.zeros((4, t.size)), F).rise_resolved  # an ideal step

@@ -534,11 +534,15 @@ def fit_step_tests(
         for (e, p), c in chan.items():
             res[CORNERS.index(e), CORNERS.index(p)] = r[c]
             D[CORNERS.index(e), CORNERS.index(p)] = d[c]
+    unresolved = [
+        t.excited for t in tests if input_of[t.excited] == "measured" and not t.rise_resolved
+    ]
     info = {
         "n_pairs_requested": n_pairs,
         "residual_pairs": [int(k) for k in np.flatnonzero(residual_pairs(result))],
         "input_model": {e: input_of[e] for e in excited},
         "sources": sorted({t.source for t in tests}),
+        "rise_unresolved": unresolved,
     }
     if half:
         info["assembled_from_half"] = True
@@ -568,6 +572,20 @@ def fit_step_tests(
         )
     if input == "measured" and not any_measured:
         notes.append("every force is an ideal step (constant within its noise): fitted as steps")
+    if unresolved:
+        # The samples do not say when inside one interval the force rose; the hold takes the
+        # ramp's middle.  Free residues absorb the timing error, so the poles stay right but
+        # |H| near a mode of omega is uncertain by up to omega dt / 2 (StepTest.rise_resolved).
+        dt = max(t.dt_s for t in tests if t.excited in unresolved)
+        in_band = np.asarray(model.omega)[~residual_pairs(result)]
+        worst = float(np.max(in_band)) * dt / 2.0 if in_band.size else 0.0
+        notes.append(
+            f"the force of {', '.join(unresolved)} rises from 10 % to 90 % between two "
+            f"samples: when it rose inside that {dt * 1e3:.3g} ms is unknown, so |H| near a "
+            f"mode of omega is uncertain by up to omega dt / 2 ({100 * worst:.2g} % at the "
+            "highest mode of the band); record faster, or with an actuator rise spanning at "
+            "least two samples"
+        )
     cons = {
         "input": input,
         "settled_force": settled_force if any_measured else None,

@@ -79,6 +79,7 @@ __all__ = [
     "analyse_force",
     "fit_input_history",
     "force_noise_N",
+    "line_start",
 ]
 
 INPUT_MODELS = ("measured", "step")
@@ -516,6 +517,23 @@ class StepTest:
         return self._stats.is_ideal
 
     @property
+    def rise_resolved(self) -> bool:
+        """False when the force passes from under 10 % to over 90 % of the step between
+        two consecutive samples (an ideal step counts as resolved: it is modelled as one).
+
+        The samples then do not say when inside that interval the force rose; the
+        measured-force fit's first-order hold takes the linear ramp, i.e. a step at
+        the interval's middle.  A delay ``d`` of the input rotates every residue by
+        ``e^{-p d}``, which the free residues absorb, so the poles stay right but the
+        receptance near a mode of ``omega`` is uncertain by up to ``omega dt / 2``.
+        """
+        if self.is_ideal_step:
+            return True
+        g = np.asarray(self.force_N, float) / self.step_force_N
+        k90 = int(np.flatnonzero(g >= 0.9)[0])
+        return bool(np.any(g[:k90] > 0.1))
+
+    @property
     def receptance_m_per_N(self) -> np.ndarray:
         """(4, n) displacement per newton of nominal step force (exact only for an ideal step)."""
         return self.displacement_m / self.step_force_N
@@ -575,27 +593,82 @@ class StepTests:
         return len(self.tests)
 
 
+LINE_ALPHA = 1e-3
+"""False-alarm probability (over all windows of one test) of the whiteness test that
+decides where the settled force's straight line replaces the samples (:func:`line_start`)."""
+LINE_WINDOW_MIN = 10
+"""Fewest samples per window of that test (and the fewest settled samples a line needs)."""
+_LINE_PASSES = 8
+
+
+def line_start(test: StepTest) -> int:
+    """First sample from which the settled force is its straight line to within the noise.
+
+    The reader's settled part (``settled_from_s``, three rise times after the 90 %
+    crossing) is a rule of thumb; an actuator with 10 % overshoot (zeta = 0.59) still
+    rings at about 1 % of the step there, three times the 0.3 % of a good load cell,
+    and a line fed from that point would feed the fit a smooth, coloured input error
+    at the actuator's frequency instead of white noise.  So the line's start is
+    tested, not assumed: the residual of the force about the least-squares line
+    through ``f[k:]`` is cut into windows of ``W = max(LINE_WINDOW_MIN,
+    ceil(rise / dt))`` samples, and each window's ``sum (r / sigma)^2`` (``sigma``
+    the reader's noise, :attr:`ForceStats.noise_N`) is compared with the
+    ``1 - LINE_ALPHA / m`` quantile of chi-square with ``W`` degrees of freedom
+    (``m`` windows, Bonferroni).  Under white noise about a line every window passes
+    with probability ``1 - LINE_ALPHA``; a window that fails holds structure the
+    line does not explain (ringing, a curved sag), so the line starts after the last
+    failing window and is refitted, until every window passes.  What the line then
+    leaves out is below what one window can tell from the noise (an rms bias of
+    about ``sigma (2 z^2 / W)^(1/4)``, under the samples' own ``sigma``), so the line
+    is the smaller input error of the two there.  Returns ``n`` (no line: the
+    samples throughout) when fewer than ``W`` samples remain, or when the force has no
+    noise to average (``sigma = 0``: the samples are exact).
+    """
+    from scipy.stats import chi2
+
+    f = np.asarray(test.force_N, float)
+    t = np.asarray(test.time_s, float) - float(test.time_s[0])
+    n = t.size
+    st = test.force_stats
+    dt = test.dt_s
+    k = int(np.searchsorted(t, st.settled_from_s - 1e-9 * dt))
+    sigma = st.noise_N
+    if not sigma > 0.0:
+        return n
+    w = max(LINE_WINDOW_MIN, math.ceil(st.rise_time_s / dt - 1e-9))
+    for _ in range(_LINE_PASSES):
+        m = (n - k) // w
+        if m < 1:
+            return n
+        a, b, tm = _line(t[k:], f[k:])
+        z2 = ((f[k : k + m * w] - (a + b * (t[k : k + m * w] - tm))) / sigma) ** 2
+        chi = z2.reshape(m, w).sum(axis=1)
+        bad = np.flatnonzero(chi > chi2.isf(LINE_ALPHA / m, w))
+        if bad.size == 0:
+            return k
+        k += (int(bad[-1]) + 1) * w
+    return n
+
+
 def fit_input_history(test: StepTest, settled_force: str = "trend") -> np.ndarray:
     """The force history fed to the fit (N): the samples, or with the settled part's line.
 
     The load cell's noise is measurement noise: the car is driven by the actuator's
     smooth force.  Fed sample by sample into the regressor, that noise is filtered by
     every pole into a coloured error at the body-mode frequencies (errors in the
-    variables), which white-noise least squares reads as signal.  After the rise
-    the reader has already modelled the force as a straight line within its noise
-    (:mod:`gqcar.steptests`, the settled part, under 1 % of ringing left); with
-    ``"trend"`` that line replaces the samples there, so the noise enters only
-    through its two coefficients, averaged over the settled samples.
+    variables), which white-noise least squares reads as signal.  With ``"trend"``
+    the least-squares line through the settled force replaces the samples from
+    :func:`line_start` on (where the force is that line to within its noise, by a
+    whiteness test), so the noise enters there only through the line's two
+    coefficients; before it (the rise, the actuator's ringing) the samples are used.
     """
     f = np.asarray(test.force_N, float).copy()
     if settled_force == "samples":
         return f
     t = np.asarray(test.time_s, float) - float(test.time_s[0])
-    k = int(np.searchsorted(t, test.force_stats.settled_from_s - 1e-9 * test.dt_s))
+    k = line_start(test)
     if t.size - k < 3:
         return f
-    tm = float(np.mean(t[k:]))
-    A = np.column_stack([np.ones(t.size - k), t[k:] - tm])
-    coef, *_ = np.linalg.lstsq(A, f[k:], rcond=None)
-    f[k:] = A @ coef
+    a, b, tm = _line(t[k:], f[k:])
+    f[k:] = a + b * (t[k:] - tm)
     return f
