@@ -89,7 +89,6 @@ __all__ = [
     "fit_step_tests",
 ]
 
-"""``settled_force=`` of :func:`fit_step_tests` (a measured input's settled part)."""
 
 DEFAULT_ZERO_INITIAL_VELOCITY = False
 """Default of x'(0) = 0 (see the module docstring and ``data/README.md``)."""
@@ -419,9 +418,9 @@ def fit_step_tests(
             for FL+RL input, where it is required to build the 4x4 model.
         max_pairs: largest order tried by ``"auto"``.
         settled_force: for a measured input, the force of the settled part (from
-            :attr:`~gqcar.steptests.ForceStats.settled_from_s` on): ``"trend"``
-            (default) its least-squares straight line, the reader's sag model;
-            ``"samples"`` the recorded samples (:data:`SETTLED_FORCE_MODELS`).
+            :func:`~gqcar.steptests.line_start` on, where the residual about the line is
+            white): ``"trend"`` (default) its least-squares straight line, the reader's sag
+            model; ``"samples"`` the recorded samples (:data:`SETTLED_FORCE_MODELS`).
 
     Returns:
         :class:`Identified`.
