@@ -95,13 +95,30 @@ def random_vehicle(rng: np.random.Generator):
     return veh, car, factors
 
 
+METHODS = {"plain": None, "band": (0.5, 20.0)}
+"""The two reductions compared: the paper's plain balanced one and the frequency-limited one."""
+
+
+def _truth(check) -> dict:
+    """The errors that define a bad case, from a check against the exact G_11."""
+    return {
+        "g11_error": check.error_relative,
+        "mode_error": check.mode_shift,
+        "hop_error": check.hop_shift,
+        "band_error": check.band_error_relative,
+        "stable": check.stable,
+        "wheel_hop_hz": check.hop_hz,
+        "reference_hop_hz": check.full_hop_hz,
+    }
+
+
 def one_case(veh, car, order: int) -> dict:
-    """Errors of the order-``order`` build from the exact modal model, and its warnings."""
-    from gqcar.build import build
-    from gqcar.lti.modes import modes_of, wheel_hop_mode
+    """Errors of the order-``order`` builds (both reductions) from the exact modal model,
+    the measures their warnings rest on, and the order each recommends."""
+    from gqcar.build import ModalSISO, build, check_reduction
+    from gqcar.lti.modes import modes_of
     from gqcar.modal import ModalModel
     from gqcar.plan import reference_model
-    from gqcar.validation import errors
 
     pr = reference_model(veh)
     model = ModalModel(
@@ -110,54 +127,48 @@ def one_case(veh, car, order: int) -> dict:
         residues_m_per_N=pr.residues_m_per_N,
         static_compliance_m_per_N=np.zeros((4, 4)),
     )
-    res = build(model, car, order=order)
-    exact_ss = veh.ground_to_body_state_space(car)
-    G11 = exact_ss.subsystem(0, 0)
-    f = FREQ_HZ
-    s = 2j * np.pi * f
-    exact = G11.frequency_response(s)[:, 0, 0]
-    dc_exact = float(np.real(G11.dcgain()[0, 0]))
-    exact_modes = modes_of(exact_ss.poles())
-    hop_exact = wheel_hop_mode(exact_modes, res.wheel_hop_eq27_hz).frequency_hz
-    red = errors(
-        f,
-        res.reduced.frequency_response(s)[:, 0, 0],
-        exact,
-        res.dc_gain_reduced,
-        dc_exact,
-        res.wheel_hop_hz,
-        hop_exact,
-        band_hz=(f[0], f[-1]),
-    )
-    full = errors(
-        f,
-        res.G_ii.frequency_response(s)[:, 0, 0],
-        exact,
-        res.dc_gain,
-        dc_exact,
-        None,
-        hop_exact,
-        band_hz=(f[0], f[-1]),
-    )
-    exact_hz = np.array([m.frequency_hz for m in exact_modes])
-    mode_err = 0.0
-    for m in res.modes:
-        if m is res.wheel_hop_mode:
+    exact = ModalSISO(veh.ground_to_body_state_space(car).subsystem(0, 0))
+    exact_hz = np.array([m.frequency_hz for m in modes_of(exact.poles)])
+    out: dict = {}
+    for name, band in METHODS.items():
+        try:
+            res = build(model, car, order=order, band_hz=band)
+        except ValueError as e:  # a vehicle the chain or the reduction refuses
+            out[name] = {"error": " ".join(str(e).split())}
             continue
-        near = exact_hz[np.argmin(np.abs(exact_hz - m.frequency_hz))]
-        mode_err = max(mode_err, abs(m.frequency_hz - near) / near)
-    hsv = res.hsv
-    return {
-        "g11_error": red.max_rel_error,
-        "hop_error": red.wheel_hop_rel_error,
-        "mode_error": float(mode_err),
-        "full_order_g11_error": full.max_rel_error,
-        "hsv_ratio": float(hsv[order] / hsv[0]) if hsv.size > order else 0.0,
-        "error_bound_rel": float(res.reduction.error_bound / np.max(np.abs(exact))),
-        "flags": sorted(f.name for f in res.flags),
-        "wheel_hop_hz": res.wheel_hop_hz,
-        "reference_hop_hz": float(hop_exact),
-    }
+        eq27 = res.wheel_hop_eq27_hz
+        truth = check_reduction(exact, res.reduced, eq27)
+        mode_all = 0.0  # the older definition: every pair but the hop, against any mode
+        for m in res.modes:
+            if m is not res.wheel_hop_mode:
+                near = exact_hz[np.argmin(np.abs(exact_hz - m.frequency_hz))]
+                mode_all = max(mode_all, abs(m.frequency_hz - near) / near)
+        adv = res.order_advice
+        rec = None
+        if adv.recommended_order is not None:
+            n, c, bound = next(r for r in adv.rows if r[0] == adv.recommended_order)
+            rec_res = build(model, car, order=n, band_hz=band)
+            rec = {
+                "order": n,
+                "error_bound_rel": bound,
+                "measured": c.to_dict(),
+                "truth": _truth(check_reduction(exact, rec_res.reduced, eq27)),
+            }
+        hsv = res.hsv
+        out[name] = {
+            "truth": {**_truth(truth), "mode_error_all_pairs": float(mode_all)},
+            "measured": res.check.to_dict(),
+            "flags": sorted(f.name for f in res.flags),
+            "recommended": rec,
+        }
+        if band is None:
+            out["hsv_ratio"] = float(hsv[order] / hsv[0]) if hsv.size > order else 0.0
+            out["error_bound_rel"] = float(
+                res.reduction.error_bound / np.max(np.abs(res.frequency_response(FREQ_HZ)["full"]))
+            )
+            out["full_order_g11_error"] = check_reduction(exact, res.G_ii, eq27).error_relative
+            out["eq27_hz"] = eq27
+    return out
 
 
 def _case(args) -> dict:
@@ -237,53 +248,13 @@ def main(argv=None) -> int:
                 Path(args.cases_out).write_text(json.dumps(cases))
             if len(cases) % 10 == 0:
                 print(f"{len(cases)}/{n} vehicles, {time.perf_counter() - t0:.0f} s", flush=True)
-    ok = [c for c in cases if "error" not in c]
-    g = np.array([c["g11_error"] for c in ok])
-    hop = np.array([np.inf if c["hop_error"] is None else c["hop_error"] for c in ok])
-    mode = np.array([c["mode_error"] for c in ok])
-    ratio = np.array([c["hsv_ratio"] for c in ok])
-    bound = np.array([c["error_bound_rel"] for c in ok])
-    bad_g, bad_m, bad_h = g > G11_BAD, mode > MODE_BAD, hop > HOP_BAD
-    bad = bad_g | bad_m | bad_h
-    names = ("HANKEL_VALUE_DISCARDED", "NO_HOP_PAIR")
-    flag = {nm: np.array([nm in c["flags"] for c in ok]) for nm in names}
-    table = {}
-    for nm, fl in [*flag.items(), ("either", flag[names[0]] | flag[names[1]])]:
-        table[nm] = {
-            "any_bad": rates(fl, bad),
-            "g11_bad": rates(fl, bad_g),
-            "mode_bad": rates(fl, bad_m),
-            "hop_bad": rates(fl, bad_h),
-        }
-    with np.errstate(invalid="ignore"):
-        corr = float(np.corrcoef(ratio, g)[0, 1]) if len(ok) > 2 else float("nan")
-        corr_log = (
-            float(np.corrcoef(np.log(ratio), np.log(g))[0, 1])
-            if len(ok) > 2 and np.all(ratio > 0)
-            else float("nan")
-        )
-    result = {
-        "vehicles": n,
-        "built": len(ok),
-        "order": args.order,
-        "seed": args.seed,
-        "seconds": time.perf_counter() - t0,
-        "bad_definition": {"g11_error": G11_BAD, "mode_error": MODE_BAD, "hop_error": HOP_BAD},
-        "bad_cases": {
-            "any": int(bad.sum()),
-            "g11": int(bad_g.sum()),
-            "mode": int(bad_m.sum()),
-            "hop": int(bad_h.sum()),
-        },
-        "warnings": table,
-        "hsv_ratio_vs_g11_error": {"pearson": corr, "pearson_log_log": corr_log},
-        "calibrated": {
-            "hsv_ratio_for_g11": calibrate(ratio, bad_g),
-            "hsv_ratio_for_any": calibrate(ratio, bad),
-            "error_bound_rel_for_g11": calibrate(bound, bad_g),
-        },
-        "cases": cases,
-    }
+    result = analyse(cases, n, args.order, args.seed, time.perf_counter() - t0)
+    if args.merge:
+        result["chunks"] = [
+            [min(c["vehicle"] for c in d), max(c["vehicle"] for c in d)]
+            for d in (x["cases"] if isinstance(x, dict) else x for x in docs)
+            if d
+        ]
     given = sys.argv[1:] if argv is None else list(argv)
     command = " ".join(["python benchmarks/bench_warnings.py", *given])
     text = format_doc(result, command)
@@ -297,63 +268,265 @@ def main(argv=None) -> int:
     return 0
 
 
+FLAG_MEASURES = (
+    ("REDUCTION_ERROR", "error_relative", "REDUCTION_ERROR_LIMIT", "g11"),
+    ("REDUCED_MODE_SHIFTED", "mode_shift", "MODE_SHIFT_LIMIT", "mode"),
+    ("REDUCED_HOP_SHIFTED", "hop_shift", "HOP_SHIFT_LIMIT", "hop"),
+)
+"""(flag, the measure of :class:`gqcar.build.ReductionCheck` it rests on, its limit in
+:mod:`gqcar.build`, the kind of bad case it is meant for)."""
+
+
+def _arrays(ok: list[dict], method: str) -> dict:
+    t = [c[method]["truth"] for c in ok]
+    m = [c[method]["measured"] for c in ok]
+    g = np.array([x["g11_error"] for x in t])
+    mode = np.array([x["mode_error"] for x in t])
+    hop = np.array([x["hop_error"] for x in t])
+    out = {
+        "g11": g > G11_BAD,
+        "mode": mode > MODE_BAD,
+        "hop": hop > HOP_BAD,
+        "g11_error": g,
+        "mode_error": mode,
+        "hop_error": hop,
+        "mode_error_all_pairs": np.array([x["mode_error_all_pairs"] for x in t]),
+        "unstable": np.array([not x["stable"] for x in t]),
+    }
+    out["any"] = out["g11"] | out["mode"] | out["hop"] | out["unstable"]
+    for key in ("error_relative", "mode_shift", "hop_shift"):
+        out[key] = np.array([x[key] for x in m])
+    out["NO_HOP_PAIR"] = np.array(["NO_HOP_PAIR" in c[method]["flags"] for c in ok])
+    return out
+
+
+def _summary(x: np.ndarray) -> dict:
+    return {"median": float(np.median(x)), "p90": float(np.quantile(x, 0.9)), "max": float(x.max())}
+
+
+def analyse(cases: list[dict], n: int, order: int, seed: int, seconds: float) -> dict:
+    """Warnings' recall and false alarms per reduction, calibrated limits, the comparison."""
+    import gqcar.build as B
+
+    result: dict = {
+        "vehicles": n,
+        "order": order,
+        "seed": seed,
+        "seconds": seconds,
+        "bad_definition": {
+            "g11_error": G11_BAD,
+            "mode_error": MODE_BAD,
+            "hop_error": HOP_BAD,
+            "dominance": B.DOMINANCE,
+        },
+        "limits": {lim: getattr(B, lim) for _, _, lim, _ in FLAG_MEASURES},
+        "methods": {},
+    }
+    for method, band in METHODS.items():
+        ok = [c for c in cases if "error" not in c and "error" not in c.get(method, {"error": 1})]
+        if not ok:
+            continue
+        a = _arrays(ok, method)
+        flags = {name: a[key] > getattr(B, lim) for name, key, lim, _ in FLAG_MEASURES}
+        flags["REDUCED_UNSTABLE"] = a["unstable"]
+        flags["NO_HOP_PAIR"] = a["NO_HOP_PAIR"]
+        if method == "plain":
+            # the retired proxy: the first discarded Hankel value above 1 % of the largest
+            flags["HANKEL_VALUE_DISCARDED"] = np.array([c["hsv_ratio"] for c in ok]) > 0.01
+        new = ("REDUCTION_ERROR", "REDUCED_MODE_SHIFTED", "REDUCED_HOP_SHIFTED", "REDUCED_UNSTABLE")
+        flags["any new flag"] = np.any([flags[k] for k in new], axis=0)
+        table = {
+            nm: {kind: rates(fl, a[kind]) for kind in ("any", "g11", "mode", "hop")}
+            for nm, fl in flags.items()
+        }
+        calib = {}
+        for name, key, lim, kind in FLAG_MEASURES:
+            calib[name] = {
+                "measure": key,
+                "for": kind,
+                "limit": getattr(B, lim),
+                "at_limit": rates(a[key] > getattr(B, lim), a[kind]),
+                "largest_for_90pc": calibrate(a[key], a[kind]),
+            }
+        recs = [c[method]["recommended"] for c in ok]
+        rec_ok = [r for r in recs if r is not None]
+        rec_bad = [
+            r["truth"]["g11_error"] > G11_BAD
+            or r["truth"]["mode_error"] > MODE_BAD
+            or r["truth"]["hop_error"] > HOP_BAD
+            or not r["truth"]["stable"]
+            for r in rec_ok
+        ]
+        result["methods"][method] = {
+            "band_hz": band,
+            "built": len(ok),
+            "failed": sum(1 for c in cases if "error" in c.get(method, {})),
+            "bad_cases": {k: int(a[k].sum()) for k in ("any", "g11", "mode", "hop", "unstable")},
+            "bad_cases_old_mode_definition": int(
+                (a["g11"] | (a["mode_error_all_pairs"] > MODE_BAD) | a["hop"]).sum()
+            ),
+            "g11_error": _summary(a["g11_error"]),
+            "hop_error": _summary(a["hop_error"]),
+            "band_error": _summary(np.array([c[method]["truth"]["band_error"] for c in ok])),
+            "warnings": table,
+            "calibration": calib,
+            "recommended_order": {
+                "found": len(rec_ok),
+                "of": len(recs),
+                "orders": sorted({int(r["order"]) for r in rec_ok}),
+                "median": float(np.median([r["order"] for r in rec_ok])) if rec_ok else None,
+                "bad_at_recommended": int(sum(rec_bad)),
+                "error_bound_rel_median": float(np.median([r["error_bound_rel"] for r in rec_ok]))
+                if rec_ok
+                else None,
+            },
+        }
+    if {"plain", "band"} <= result["methods"].keys():
+        ok = [
+            c
+            for c in cases
+            if "error" not in c and all("error" not in c.get(m, {"error": 1}) for m in METHODS)
+        ]
+        p, b = _arrays(ok, "plain"), _arrays(ok, "band")
+        result["paired"] = {
+            "vehicles": len(ok),
+            "band_better_g11": int(np.sum(b["g11_error"] < p["g11_error"])),
+            "band_better_hop": int(np.sum(b["hop_error"] < p["hop_error"])),
+            "bad_plain_only": int(np.sum(p["any"] & ~b["any"])),
+            "bad_band_only": int(np.sum(b["any"] & ~p["any"])),
+        }
+    result["default_band_hz"] = B.DEFAULT_REDUCTION_BAND_HZ
+    result["cases"] = cases
+    return result
+
+
 def _pct(x) -> str:
     return "-" if x is None else f"{100 * x:.0f} %"
 
 
 def format_doc(r: dict, command: str) -> str:
-    b = r["bad_cases"]
+    bd = r["bad_definition"]
     lines = [
-        "# Do the build's warnings discriminate?",
+        "# Do the build's warnings discriminate?  Which reduction serves best?",
         "",
-        f"Produced by `{command}` (seed {r['seed']}, {r['built']} of {r['vehicles']} random",
-        f"vehicles built at order {r['order']}, {r['seconds']:.0f} s).  Each vehicle is the",
-        "FOX-like reference vehicle with random body masses, frame stiffness (x 0.3-3),",
-        "geometry, unsprung masses and suspension; the build starts from its exact modal",
-        "model (modes below 30 Hz), so the errors are the reduction's.  A case is *bad*",
-        f"when the order-{r['order']} G_11 error exceeds {100 * G11_BAD:g} %, a mode of G_red",
-        f"is off by more than {100 * MODE_BAD:g} % or the wheel hop by more than "
-        f"{100 * HOP_BAD:g} %.",
+        f"Produced by `{command}` (seed {r['seed']}, {r['vehicles']} random vehicles, order "
+        f"{r['order']}"
+        + (
+            f", {r['seconds']:.0f} s)."
+            if "chunks" not in r
+            else "; merged from the cases of runs `--first K --vehicles N --cases-out F` for "
+            "vehicles " + ", ".join(f"{a}-{b}" for a, b in r["chunks"]) + ")."
+        ),
+        "Each vehicle is the FOX-like reference vehicle with random body masses, frame",
+        "stiffness (x 0.3-3), geometry, unsprung masses and suspension; the build starts",
+        "from its exact modal model (modes below 30 Hz), so the errors are the reduction's.",
         "",
-        f"Bad cases: {b['any']} of {r['built']} (G_11 {b['g11']}, mode {b['mode']}, "
-        f"hop {b['hop']}).",
+        "A case is *bad* when, against the exact full-car G_11: the order-"
+        f"{r['order']} G_red's error",
+        f"max |G_red - G_11| / max |G_11| over 0.1-100 Hz exceeds {100 * bd['g11_error']:g} %, "
+        f"its wheel hop is off by more than {100 * bd['hop_error']:g} %,",
+        f"a *dominant* pole pair of G_red (other than the hop) is more than "
+        f"{100 * bd['mode_error']:g} % from the nearest",
+        "dominant mode of the car, or G_red is unstable.  Dominant: the pair's own resonance",
+        f"peak is at least {100 * bd['dominance']:g} % of max |G_11| (`gqcar.build.DOMINANCE`). "
+        "A reduced",
+        "model keeps a few poles that stand for several modes or for the residual above the",
+        "band; their frequencies are no claim about a mode (a pair whose peak is below 5 % of",
+        "max |G| cannot move |G| by a tenth of the peak), so only dominant pairs count, and",
+        "they are matched with the car's dominant modes only (a match with an invisible mode",
+        "would be false comfort).  The count with the older definition (every pair against",
+        "every mode) is given for comparison.",
         "",
-        "| warning | flagged | bad flagged (any) | false alarms (of good) | G_11-bad flagged "
-        "| mode-bad flagged | hop-bad flagged |",
-        "|---|---|---|---|---|---|---|",
-    ]
-    for nm, t in r["warnings"].items():
-        a = t["any_bad"]
-        lines.append(
-            f"| {nm} | {a['flagged']} | {_pct(a['recall'])} ({a['true_alarms']}) | "
-            f"{_pct(a['false_alarm_rate'])} ({a['false_alarms']}) | "
-            f"{_pct(t['g11_bad']['recall'])} | {_pct(t['mode_bad']['recall'])} | "
-            f"{_pct(t['hop_bad']['recall'])} |"
-        )
-    c = r["calibrated"]
-    lines += ["", "Calibration (threshold that flags at least 90 % of the bad cases):", ""]
-    lines += ["| indicator | for | threshold | recall | false alarms |", "|---|---|---|---|---|"]
-    for key, what, target in (
-        ("hsv_ratio_for_g11", "hsv[n] / hsv[0]", "G_11 error"),
-        ("hsv_ratio_for_any", "hsv[n] / hsv[0]", "any bad"),
-        ("error_bound_rel_for_g11", "2 sum(discarded hsv) / max abs G_11", "G_11 error"),
-    ):
-        x = c[key]
-        if x.get("threshold") is None:
-            lines.append(f"| {what} | {target} | - | - | - |")
-            continue
-        lines.append(
-            f"| {what} | {target} | {x['threshold']:.3g} | {_pct(x['recall'])} | "
-            f"{_pct(x['false_alarm_rate'])} ({x['false_alarms']}) |"
-        )
-    h = r["hsv_ratio_vs_g11_error"]
-    lines += [
-        "",
-        f"Correlation of hsv[n] / hsv[0] with the G_11 error: {h['pearson']:.3f} "
-        f"(log-log {h['pearson_log_log']:.3f}).",
+        "The warnings rest on the reduction's error *measured* at build time against the",
+        "full-order G_ii (`gqcar.build.check_reduction`): REDUCTION_ERROR (the G error),",
+        "REDUCED_MODE_SHIFTED (a dominant pair of G_red against the dominant modes of G_ii),",
+        "REDUCED_HOP_SHIFTED (G_red's hop against G_ii's), REDUCED_UNSTABLE.  The retired",
+        "HANKEL_VALUE_DISCARDED proxy (first discarded Hankel value above 1 % of the largest)",
+        "and NO_HOP_PAIR (eq. (27)) are shown beside them.",
         "",
     ]
+    for m in r["methods"].values():
+        title = (
+            "plain balanced reduction (the paper's balred, MatchDC)"
+            if m["band_hz"] is None
+            else f"frequency-limited balanced reduction over {m['band_hz'][0]:g}-"
+            f"{m['band_hz'][1]:g} Hz (MatchDC)"
+        )
+        b = m["bad_cases"]
+        lines += [
+            f"## {title}",
+            "",
+            f"Built {m['built']} (failed {m['failed']}).  Bad cases: {b['any']} (G_11 {b['g11']}, "
+            f"mode {b['mode']}, hop {b['hop']}, unstable {b['unstable']}; with the older mode "
+            f"definition {m['bad_cases_old_mode_definition']}).",
+            "",
+            "| warning | flagged | bad flagged (any) | false alarms (of good) | G_11-bad flagged "
+            "| mode-bad flagged | hop-bad flagged |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for nm, t in m["warnings"].items():
+            a = t["any"]
+            lines.append(
+                f"| {nm} | {a['flagged']} | {_pct(a['recall'])} ({a['true_alarms']}) | "
+                f"{_pct(a['false_alarm_rate'])} ({a['false_alarms']}) | "
+                f"{_pct(t['g11']['recall'])} | {_pct(t['mode']['recall'])} | "
+                f"{_pct(t['hop']['recall'])} |"
+            )
+        lines += [
+            "",
+            "Calibration: each flag's measure against the bad cases of its kind (the limit in",
+            "`gqcar.build`, and the largest limit that would flag 90 % of them).",
+            "",
+            "| flag | measure | for | limit | recall | false alarms | largest limit for 90 % | "
+            "its false alarms |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for nm, c in m["calibration"].items():
+            at, big = c["at_limit"], c["largest_for_90pc"]
+            thr = "-" if big.get("threshold") is None else f"{big['threshold']:.3g}"
+            fa = "-" if big.get("threshold") is None else _pct(big["false_alarm_rate"])
+            lines.append(
+                f"| {nm} | {c['measure']} | {c['for']} | {c['limit']:g} | {_pct(at['recall'])} | "
+                f"{_pct(at['false_alarm_rate'])} ({at['false_alarms']}) | {thr} | {fa} |"
+            )
+        g, h, be, rc = m["g11_error"], m["hop_error"], m["band_error"], m["recommended_order"]
+        lines += [
+            "",
+            f"G_11 error (0.1-100 Hz): median {_pct1(g['median'])}, 90th percentile "
+            f"{_pct1(g['p90'])}, max {_pct1(g['max'])}; over 0.5-20 Hz: median "
+            f"{_pct1(be['median'])}, max {_pct1(be['max'])}.  Hop error: median "
+            f"{_pct1(h['median'])}, 90th percentile {_pct1(h['p90'])}, max {_pct1(h['max'])}.",
+            "",
+            f"Recommended order (`gqcar.build.order_advice`: the smallest order passing every "
+            f"limit): found for {rc['found']} of {rc['of']} vehicles, orders {rc['orders']}, "
+            f"median {rc['median']}; bad against the exact car at that order: "
+            f"{rc['bad_at_recommended']}; median plain-balanced error bound there "
+            f"{_pct1(rc['error_bound_rel_median'])} of max |G_11|.",
+            "",
+        ]
+    if "paired" in r:
+        pr = r["paired"]
+        d = r.get("default_band_hz")
+        lines += [
+            "## Plain against frequency-limited, vehicle by vehicle",
+            "",
+            f"Of {pr['vehicles']} vehicles built both ways: the frequency-limited G_red has the "
+            f"smaller G_11 error on {pr['band_better_g11']} and the smaller hop error on "
+            f"{pr['band_better_hop']}; bad with plain only: {pr['bad_plain_only']}, with "
+            f"frequency-limited only: {pr['bad_band_only']}.",
+            "",
+            "The build's default (`gqcar.build.DEFAULT_REDUCTION_BAND_HZ`): "
+            + ("plain balanced reduction." if d is None else f"balanced over {d[0]:g}-{d[1]:g} Hz.")
+            + "  `gqcar build --plain` gives the paper's reduction, `--band LO HI` another band;",
+            "every build measures its G_red against G_ii and names the smallest order that",
+            "passes (`order_advice` in RESULT.json).",
+            "",
+        ]
     return "\n".join(lines)
+
+
+def _pct1(x) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
 
 
 if __name__ == "__main__":

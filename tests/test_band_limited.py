@@ -100,3 +100,30 @@ def test_bad_input():
         BL.band_gramians(SYS, (5.0, 1.0))
     with pytest.raises(ValueError, match="method must be"):
         BL.band_reduce(SYS, 4, method="foo")
+
+
+def test_balred_with_a_band_is_the_frequency_limited_reduction():
+    """balred(band_hz=...) (the build's route) gives band_reduce's G_r, the ordinary Hankel
+    values, no a priori bound, and the paper's MatchDC DC gain (1.05, the modal gains)."""
+    from gqcar.lti.reduction import hankel_singular_values
+
+    band = (0.5, 20.0)
+    r = balred(SYS, 4, method="matchdc", band_hz=band)
+    ref = BL.band_reduce(SYS, 4, band, method="matchdc")
+    s = 2j * np.pi * np.geomspace(0.1, 100, 50)
+    np.testing.assert_allclose(
+        r.reduced.frequency_response(s), ref.reduced.frequency_response(s), rtol=1e-9
+    )
+    np.testing.assert_allclose(r.hsv, hankel_singular_values(SYS), rtol=1e-12)
+    np.testing.assert_allclose(r.band_hsv, ref.hsv, rtol=1e-12)
+    assert r.band_hz == band and math.isnan(r.error_bound)
+    assert float(r.dc_gain_reduced[0, 0]) == pytest.approx(1.05, rel=1e-9)
+    plain = balred(SYS, 4, method="matchdc")
+    assert plain.band_hz is None and plain.band_hsv is None
+    assert plain.error_bound == pytest.approx(2 * np.sum(plain.hsv[4:]), rel=1e-12)
+    with pytest.raises(ValueError, match="needs a stable system"):
+        balred(
+            StateSpace(np.array([[1.0]]), np.ones((1, 1)), np.ones((1, 1)), np.zeros((1, 1))),
+            1,
+            band_hz=band,
+        )

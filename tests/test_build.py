@@ -204,32 +204,81 @@ def test_figures(setup, tmp_path):
     assert sorted(x.name for x in tmp_path.rglob("*")) == ["orders.png", "sub", "v.png"]
 
 
-def test_reduction_warns_when_a_large_hankel_value_is_discarded():
-    """A first-order-plus-resonance system reduced below its minimal order says so."""
-    from gqcar.build import HSV_WARN_RATIO, BuildResult
-    from gqcar.lti.reduction import balred
+def _modal_siso(f_hz, zeta, peaks):
+    """A SISO sum of lightly damped modes (real 2x2 blocks), each with the given own peak.
+
+    ``r/(s - p) + conj``, ``r = c * sigma`` real: at ``w = |p|`` the pair's own
+    magnitude is ``|c sigma / (j w - p) + conj|``, which sets ``c`` (independent of
+    :class:`gqcar.build.ModalSISO`)."""
     from gqcar.lti.statespace import StateSpace
 
-    # two well separated, equally strong modes: order 2 must drop one (HSV ratio ~ 1)
-    A = np.diag([-1.0, -50.0])
-    sys = StateSpace(A, np.array([[1.0], [50.0]]), np.array([[1.0, 1.0]]), np.zeros((1, 1)))
-    red = balred(sys, 1)
-    assert red.hsv[1] > HSV_WARN_RATIO * red.hsv[0]
-    import types
+    blocks, B, C = [], [], []
+    for f, z, peak in zip(f_hz, zeta, peaks, strict=True):
+        w = 2 * np.pi * f
+        p = complex(-z * w, w * np.sqrt(1 - z**2))
+        unit = abs(1 / (1j * w - p) + 1 / (1j * w - p.conjugate()))
+        r = peak / unit
+        blocks.append(np.array([[p.real, p.imag], [-p.imag, p.real]]))
+        B += [1.0, 0.0]
+        C += [2 * r, 0.0]  # (2 Re r s - 2 Re(r conj p)) / |s - p|^2 for real r
+    import scipy.linalg
 
-    fake = BuildResult.__new__(BuildResult)
-    object.__setattr__(fake, "reduction", red)
-    object.__setattr__(fake, "wheel_hop_mode", types.SimpleNamespace(frequency_hz=12.2))
-    object.__setattr__(fake, "wheel_hop_eq27_hz", 12.4)
-    (w,) = fake.warnings
-    assert "order 1 discards" in w and "order 2" in w
-    object.__setattr__(fake, "reduction", balred(sys, 2))
-    assert fake.warnings == ()
-    # a "hop" pair far from eq. (27) is another mode the reduction kept instead
-    object.__setattr__(fake, "wheel_hop_mode", types.SimpleNamespace(frequency_hz=18.9))
-    object.__setattr__(fake, "wheel_hop_eq27_hz", 14.3)
-    (w,) = fake.warnings
-    assert "no pole pair near the wheel-hop estimate" in w
+    A = scipy.linalg.block_diag(*blocks)
+    return StateSpace(A, np.array(B)[:, None], np.array(C)[None, :], np.zeros((1, 1)))
+
+
+def test_check_reduction_measures_g_red_against_the_full_order_g():
+    """The reduction's warnings rest on measured errors (independent dense-grid check)."""
+    from gqcar.build import check_reduction
+    from gqcar.lti.reduction import balred
+
+    full = _modal_siso([2.0, 12.0, 18.0], [0.05, 0.05, 0.05], [1.0, 1.0, 1.0])
+    exact = balred(full, 6, band_hz=None)  # the minimal order: G_red = G
+    c6 = check_reduction(full, exact.reduced, 12.4)
+    assert c6.error_relative < 1e-8 and c6.hop_shift < 1e-9 and c6.mode_shift < 1e-9
+    assert c6.full_hop_hz == pytest.approx(12.0, rel=1e-12) and c6.acceptable
+    red = balred(full, 4, band_hz=None)  # one of three equally strong modes must go
+    c4 = check_reduction(full, red.reduced, 12.4)
+    # second method: a direct solve on 20000 log-spaced points (resolves a zeta = 0.05
+    # peak to ~1e-5), relative to max |G|
+    w = 2 * np.pi * np.geomspace(0.1, 100, 20000)
+
+    def resp(sys):
+        n = sys.A.shape[0]
+        x = np.linalg.solve(
+            1j * w[:, None, None] * np.eye(n) - sys.A, np.broadcast_to(sys.B, (w.size, n, 1))
+        )
+        return (sys.C @ x)[:, 0, 0] + sys.D[0, 0]
+
+    g, r = resp(full), resp(red.reduced)
+    want = np.max(np.abs(g - r)) / np.max(np.abs(g))
+    assert want > 0.5  # a whole mode is missing: its own peak is max |G|'s size
+    # the check's grid (400 points plus each pole's natural and damped frequency) finds a
+    # zeta = 0.05 peak to about zeta^2 = 0.25 % (the peak lies between them): 1 %
+    assert c4.error_relative == pytest.approx(want, rel=1e-2)
+    assert not c4.acceptable
+
+
+def test_check_reduction_counts_dominant_pairs_only():
+    """A pair of G_red whose own peak is below DOMINANCE of max |G| claims no mode."""
+    from gqcar.build import DOMINANCE, check_reduction
+    from gqcar.lti.statespace import StateSpace
+
+    full = _modal_siso([2.0, 12.0], [0.05, 0.05], [1.0, 1.0])
+
+    def with_ghost(peak):
+        ghost = _modal_siso([5.0], [0.05], [peak])
+        A = np.block([[full.A, np.zeros((4, 2))], [np.zeros((2, 4)), ghost.A]])
+        return StateSpace(A, np.vstack([full.B, ghost.B]), np.hstack([full.C, ghost.C]), full.D)
+
+    gmax_about = 1.0  # each mode's own peak is 1; max |G| is within a few % of it
+    weak = check_reduction(full, with_ghost(0.2 * DOMINANCE * gmax_about), 12.4)
+    assert weak.mode_shift < 1e-12 and weak.mode_hz == pytest.approx(2.0)  # the 2 Hz pair only
+    strong = check_reduction(full, with_ghost(0.5), 12.4)
+    # nearest dominant mode of G in log frequency: 12 Hz (log 12/5 = 0.88 < log 5/2 = 0.92)
+    assert strong.mode_full_hz == pytest.approx(12.0, rel=1e-9)
+    assert strong.mode_hz == pytest.approx(5.0, rel=1e-9)
+    assert strong.mode_shift == pytest.approx(abs(5.0 / 12.0 - 1.0), rel=1e-9)
 
 
 def test_paper_unconstrained_j3_fit_builds():
@@ -265,28 +314,62 @@ def test_warnings_are_made_from_flags_and_numbers():
     """The flags decide; the texts are made from their templates and the numbers."""
     import types
 
-    from gqcar.build import HSV_WARN_RATIO, BuildFlag, BuildResult
-    from gqcar.lti.reduction import balred
-    from gqcar.lti.statespace import StateSpace
+    from gqcar.build import (
+        HOP_SHIFT_LIMIT,
+        MODE_SHIFT_LIMIT,
+        REDUCTION_ERROR_LIMIT,
+        BuildFlag,
+        BuildResult,
+        OrderAdvice,
+        ReductionCheck,
+    )
 
-    A = np.diag([-1.0, -50.0])
-    sys = StateSpace(A, np.array([[1.0], [50.0]]), np.array([[1.0, 1.0]]), np.zeros((1, 1)))
-    red = balred(sys, 1)
+    def check(err, mode, hop, stable=True):
+        return ReductionCheck(
+            error_relative=err,
+            error_at_hz=18.0,
+            band_error_relative=err,
+            mode_shift=mode,
+            mode_hz=5.0 if mode else None,
+            mode_full_hz=2.0 if mode else None,
+            hop_hz=12.0 * (1 + hop),
+            full_hop_hz=12.0,
+            hop_shift=hop,
+            stable=stable,
+        )
+
     fake = BuildResult.__new__(BuildResult)
-    object.__setattr__(fake, "reduction", red)
+    ok = check(0.5 * REDUCTION_ERROR_LIMIT, 0.0, 0.5 * HOP_SHIFT_LIMIT)
+    object.__setattr__(fake, "reduction", types.SimpleNamespace(order=6))
+    object.__setattr__(fake, "input_diagnostics", ())
+    object.__setattr__(fake, "check", check(0.12, 0.3, 0.2, stable=False))
+    object.__setattr__(fake, "order_advice", OrderAdvice(8, ((8, ok, 0.031),), None))
     object.__setattr__(fake, "wheel_hop_mode", types.SimpleNamespace(frequency_hz=18.9))
     object.__setattr__(fake, "wheel_hop_eq27_hz", 14.3)
-    assert fake.flags == {BuildFlag.HANKEL_VALUE_DISCARDED, BuildFlag.NO_HOP_PAIR}
-    hsv_w, hop_w = fake.diagnostics
-    # the numbers are the reduction's own: the discarded value, its share, the bound
-    assert hsv_w.values["hsv"] == red.hsv[1]
-    assert hsv_w.values["percent"] == pytest.approx(100 * red.hsv[1] / red.hsv[0])
-    assert hsv_w.values["error_bound"] == pytest.approx(2 * red.hsv[1], rel=1e-12)
-    assert hsv_w.values["better"] == 2 and hsv_w.values["limit_percent"] == 100 * HSV_WARN_RATIO
-    assert hop_w.values == {"eq27_hz": 14.3, "hop_hz": 18.9}
-    assert fake.warnings == (hsv_w.message, hop_w.message)
-    assert hop_w.message == BuildFlag.NO_HOP_PAIR.template.format(eq27_hz=14.3, hop_hz=18.9)
-    assert hop_w.to_dict()["flag"] == "NO_HOP_PAIR"
+    assert [w.flag for w in fake.diagnostics] == [
+        BuildFlag.REDUCED_UNSTABLE,
+        BuildFlag.REDUCTION_ERROR,
+        BuildFlag.REDUCED_MODE_SHIFTED,
+        BuildFlag.REDUCED_HOP_SHIFTED,
+        BuildFlag.NO_HOP_PAIR,
+    ]
+    _, err_w, mode_w, hop_w, eq27_w = fake.diagnostics
+    assert err_w.values["percent"] == pytest.approx(12.0)
+    assert err_w.values["limit_percent"] == pytest.approx(100 * REDUCTION_ERROR_LIMIT)
+    assert mode_w.values["full_hz"] == 2.0 and mode_w.values["frequency_hz"] == 5.0
+    assert mode_w.values["limit_percent"] == pytest.approx(100 * MODE_SHIFT_LIMIT)
+    assert hop_w.values["percent"] == pytest.approx(20.0)
+    # each reduction flag names the recommended order with its measured error and bound
+    assert "order 8 keeps the hop" in err_w.message and "(--order 8)" in err_w.message
+    assert "bound 3.1%" in err_w.message
+    assert eq27_w.values == {"eq27_hz": 14.3, "hop_hz": 18.9}
+    assert fake.warnings == tuple(w.message for w in fake.diagnostics)
+    assert eq27_w.message == BuildFlag.NO_HOP_PAIR.template.format(eq27_hz=14.3, hop_hz=18.9)
+    assert eq27_w.to_dict()["flag"] == "NO_HOP_PAIR"
+    # below every limit: no reduction flag
+    object.__setattr__(fake, "check", ok)
+    object.__setattr__(fake, "wheel_hop_mode", types.SimpleNamespace(frequency_hz=12.2))
+    assert fake.diagnostics == ()
 
 
 def test_result_json_flags_beside_warnings(setup):

@@ -152,6 +152,8 @@ def test_missing_files_exit_2(model_json, tmp_path, capsys):
         (["--method", "foo"], "--method"),
         (["--proper", "x"], "--proper"),
         (["--order", "0"], "--order"),
+        (["--band", "20", "0.5"], "--band"),
+        (["--band", "-1", "20"], "--band"),
     ],
 )
 def test_bad_flags_exit_2(model_json, tmp_path, capsys, flags, name):
@@ -159,6 +161,25 @@ def test_bad_flags_exit_2(model_json, tmp_path, capsys, flags, name):
     assert main(["build", str(model_json), str(default_car_path()), *flags, "-o", str(out)]) == 2
     _one_line_error(capsys, name)
     assert not out.exists()
+
+
+def test_band_and_plain_choose_the_reduction(model, model_json, tmp_path):
+    """Default: balanced over 0.5-20 Hz; --plain: the paper's balred; --band: another band.
+    Each RESULT.json equals the library's build with that band (a second route)."""
+    car = read_car(default_car_path())
+    for flags, band in (([], (0.5, 20.0)), (["--plain"], None), (["--band", "1", "15"], (1, 15))):
+        out = tmp_path / "RESULT.json"
+        assert (
+            main(["build", str(model_json), str(default_car_path()), *flags, "-o", str(out)]) == 0
+        )
+        doc = json.loads(out.read_text())
+        ref = build(model, car, band_hz=band).to_result_json()
+        assert doc["reduced"]["band_hz"] == (None if band is None else list(band))
+        assert doc["reduced"]["den"] == pytest.approx(ref["reduced"]["den"], rel=1e-10)
+        assert doc["reduction_check"] == pytest.approx(ref["reduction_check"], rel=1e-9)
+        # the plain reduction has Glover's bound; the frequency-limited one has none
+        assert (doc["reduced"]["error_bound_hinf"] is None) == (band is not None)
+        assert doc["order_advice"]["orders"], doc["order_advice"]
 
 
 def test_plot_writes_figures(model_json, tmp_path):

@@ -7,9 +7,10 @@ Independent expected values:
   / :func:`gqcar.chain.ground_to_body` / :func:`gqcar.build.build` on perturbed models;
 * the covariance: the standard errors of sigma and omega that :mod:`expfit` computes
   (variable projection, its own Jacobian) for the same fit;
-* the whole: a 200-draw Monte Carlo of refits (Gauss-Newton from the truth on noisy
-  data of a known pole-residue model), whose spread of |G_11| at the hop and of the
-  hop frequency must match the predicted standard errors within 25 %.  The
+* the whole: a 200-draw Monte Carlo of real refits (the LM fit of :mod:`expfit`) of
+  noisy step tests of the reference vehicle, through the real chain, whose spread of
+  |G_11| at the hop and of the hop frequency must match the predicted standard errors
+  within 25 %.  The
   standard deviation of N = 200 draws has a relative standard error of
   1/sqrt(2N) = 5 %, so 25 % is five of those.
 """
@@ -127,7 +128,9 @@ def test_propagate_against_finite_differences(truth, car):
     T = st.expansion()
     d = T @ np.linalg.lstsq(T, d, rcond=None)[0]
     f = np.array([1.0, 2.1, 5.0, 11.0, 12.4, 14.0])
-    unc = U.propagate(model, np.outer(d, d), car, "FL", f, order=6)
+    # the paper's plain balred (band_hz=None) on both sides; the default band-limited
+    # reduction is differenced the same way (its own propagate/build pair below)
+    unc = U.propagate(model, np.outer(d, d), car, "FL", f, order=6, band_hz=None)
     h = 1e-3
     mp, mm = modal_model(theta + h * d, j, None), modal_model(theta - h * d, j, None)
     s = 2j * np.pi * np.concatenate([[0.0], f])
@@ -148,11 +151,18 @@ def test_propagate_against_finite_differences(truth, car):
     assert hop0.frequency_hz_std == pytest.approx(fd_hop, rel=1e-3)
 
     # reduced model: build() of the perturbed models (its own realisation and reduction)
-    bp, bm = build(mp, car), build(mm, car)
+    bp, bm = build(mp, car, band_hz=None), build(mm, car, band_hz=None)
     fd_red = abs(bp.wheel_hop_hz - bm.wheel_hop_hz) / (2 * h)
     # the module differences at 0.05 sd, this test at 1e-3: agreement to second order
     assert unc.wheel_hop.frequency_hz_std == pytest.approx(fd_red, rel=2e-2)
-    assert unc.wheel_hop.frequency_hz == pytest.approx(build(model, car).wheel_hop_hz, rel=1e-9)
+    assert unc.wheel_hop.frequency_hz == pytest.approx(
+        build(model, car, band_hz=None).wheel_hop_hz, rel=1e-9
+    )
+    # the default, frequency-limited reduction: the same agreement
+    band = U.propagate(model, np.outer(d, d), car, "FL", f, order=6)
+    bp, bm = build(mp, car), build(mm, car)
+    fd_band = abs(bp.wheel_hop_hz - bm.wheel_hop_hz) / (2 * h)
+    assert band.wheel_hop.frequency_hz_std == pytest.approx(fd_band, rel=2e-2)
 
 
 def test_fisher_matches_expfit_standard_errors(car):
@@ -188,72 +198,90 @@ def test_fisher_matches_expfit_standard_errors(car):
     assert np.all(np.asarray(d["G_abs_std"]) > 0) and d["wheel_hop_hz_std"] > 0
 
 
-def _gauss_newton_draws(theta0, j, st, tests, noise, n_draws, seed):
-    """Refit ``n_draws`` noisy datasets by Gauss-Newton from the truth (nonlinear LS)."""
-    T = st.expansion()
-    phi0 = np.linalg.lstsq(T, theta0, rcond=None)[0]
-    arrs = [(U.corner_index(e), t, u) for e, t, u in tests]
+def _refit_draws(n_draws: int, noise_m: float, seed: int):
+    """The real pipeline on the reference vehicle, refitted ``n_draws`` times.
 
-    def model(phi):
-        sig, om, r, D = (np.asarray(a) for a in U.unpack(T @ phi, j))
-        return U._predicted_and_jacobian(sig, om, r, D, arrs)
+    The four step tests of :func:`gqcar.reference.fox_like` (50 Hz, 1.5 s, its modes
+    above 30 Hz included: the fit's model form is not the truth's) with white
+    displacement noise (:func:`gqcar.reference.with_noise`), fitted at j = 4 by
+    :func:`gqcar.identify.fit_step_tests` (draw 0, what a user has) and refitted by
+    :func:`expfit.fit` with that fit's constraints and ties, started from the
+    noise-free fit's poles (the LM solve of the real fit, without its order search).
+    Returns ``(identified draw 0, car, models of the other draws)``."""
+    import expfit
+    from gqcar.identify import fit_step_tests
+    from gqcar.modal import ModalModel
+    from gqcar.reference import fox_like, with_noise
 
-    y0, _ = model(phi0)
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n_draws):
-        y = y0 + rng.normal(0.0, noise, y0.shape)
-        phi = phi0.copy()
-        for _ in range(5):
-            pred, J = model(phi)
-            Jp = J @ T
-            scale = np.linalg.norm(Jp, axis=0)
-            step = np.linalg.lstsq(Jp / scale, y - pred, rcond=None)[0] / scale
-            phi = phi + step
-            if np.max(np.abs(step[: 2 * j]) / np.abs(phi[: 2 * j])) < 1e-10:
-                break
-        out.append(T @ phi)
-    return np.array(out)
+    veh = fox_like()
+    car = paper_baseline()
+    clean = veh.step_tests(dt_s=0.02, duration_s=1.5)
+    start = fit_step_tests(clean, 4).fit
+    user = fit_step_tests(with_noise(clean, displacement_noise_m=noise_m, seed=seed), 4)
+    labels = [f"{e}->{p}" for e in U.CORNERS for p in U.CORNERS]
+    assert list(user.channel_labels) == labels  # the channel order rebuilt below
+    opts = {k: v for k, v in user.fit.constraints.items() if k != "zero_initial_displacement"}
+    t = next(iter(clean)).time_s
+    models = []
+    for d in range(n_draws):
+        tests = with_noise(clean, displacement_noise_m=noise_m, seed=seed + 1 + d)
+        Y = np.concatenate([np.asarray(g.receptance_m_per_N, float) for g in tests])
+        fit = expfit.fit(
+            t,
+            Y,
+            n_pairs=4,
+            initial=(start.sigma, start.omega),
+            residual_pairs=expfit.ResidualPairs.ADMIT,
+            **opts,
+        )
+        models.append(
+            ModalModel(
+                sigma=np.asarray(fit.sigma),
+                omega=np.asarray(fit.omega),
+                residues_m_per_N=np.asarray(fit.residues).reshape(4, 4, -1),
+                static_compliance_m_per_N=np.asarray(fit.static).reshape(4, 4),
+            )
+        )
+    return user, car, models
 
 
-@pytest.mark.timeout(1200)  # 200 refits + 200 builds: ~1-2 min on an idle machine
-def test_monte_carlo_200_draws(truth, car):
-    theta, j, model = truth
-    from expfit import numerics
+@pytest.mark.timeout(1200)
+def test_monte_carlo_200_real_refits():
+    """Predicted standard errors against 200 real refits of noisy reference-vehicle tests.
 
-    tests = _tests(rate=50.0, duration=1.5, corners=("FL", "RL"))
-    st = U.fit_structure(j, ("FL", "RL"), lateral_symmetry=True)
+    From one noisy fit (what a user has), :func:`gqcar.uncertainty.model_covariance`
+    and :func:`gqcar.uncertainty.propagate` predict the standard error of |G_11| at the
+    hop and of the full-order wheel-hop frequency; 200 other noise draws, each refitted
+    by the real LM fit and taken through the real chain (:func:`gqcar.chain.ground_to_body`,
+    what :func:`gqcar.build.build` reduces), give the spread.  The standard deviation of
+    N = 200 draws has a relative standard error of 1/sqrt(2N) = 5 %; the prediction comes
+    from one fit (its residual RMS estimates the noise to ~1/sqrt(n_obs), 1 %) and is a
+    linearisation of a slightly non-linear fit: 25 % is five sampling errors, and 200
+    draws are the fewest for which it is.  (G_red's hop, through the balanced reduction
+    of every draw, is measured by ``benchmarks/bench_uncertainty.py``.)
+    """
     noise = 5e-5  # 0.05 mm on a 1000 N step (about 0.1 % of the static deflection)
-    cov = U.fisher_covariance(model, st, tests, noise)
+    user, car, models = _refit_draws(200, noise, seed=7)
     f_hop = 12.36
-    unc = U.propagate(model, cov, car, "FL", np.array([f_hop]), order=6)
-    with numerics():
-        draws = _gauss_newton_draws(theta, j, st, tests, noise, 200, seed=7)
-    g_abs, hop_full, hop_red = [], [], []
-    zero = np.zeros((theta.size, 0))
-    for th in draws:
-        G, _ = U.chain_tangents(th, j, car, np.array([2j * np.pi * f_hop]), zero)
-        g_abs.append(abs(G[0, 0, 0]))
-        m = modal_model(th, j, None)
-        hop_red.append(build(m, car).wheel_hop_hz)
-        lam = np.linalg.eigvals(ground_to_body(m, car).A)
-        p0 = unc.wheel_hop_full.frequency_hz * 2 * np.pi
-        hop_full.append(abs(lam[np.argmin(np.abs(np.abs(lam) - p0) + 1e3 * (lam.imag <= 0))]))
-    mc = {
-        "abs_G11_at_hop": np.std(g_abs, ddof=1),
-        "hop_red": np.std(hop_red, ddof=1),
-        "hop_full": np.std(np.array(hop_full) / (2 * np.pi), ddof=1),
-    }
+    cov = U.model_covariance(user)
+    unc = U.propagate(user.model, cov, car, "FL", np.array([f_hop]), order=None)
+    p_ref = 2 * np.pi * unc.wheel_hop_full.frequency_hz
+    g_abs, hop = [], []
+    for m in models:
+        G = ground_to_body(m, car)
+        g_abs.append(abs(G.frequency_response(np.array([2j * np.pi * f_hop]))[0, 0, 0]))
+        lam = np.linalg.eigvals(G.A)
+        lam = lam[lam.imag > 0]
+        hop.append(abs(lam[np.argmin(np.abs(np.abs(lam) - p_ref))]) / (2 * np.pi))
+    mc = {"abs_G11_at_hop": np.std(g_abs, ddof=1), "hop_full_hz": np.std(hop, ddof=1)}
     pred = {
-        "abs_G11_at_hop": unc.G_abs_std[0],
-        "hop_red": unc.wheel_hop.frequency_hz_std,
-        "hop_full": unc.wheel_hop_full.frequency_hz_std,
+        "abs_G11_at_hop": float(unc.G_abs_std[0]),
+        "hop_full_hz": float(unc.wheel_hop_full.frequency_hz_std),
     }
-    for k in ("abs_G11_at_hop", "hop_full"):
+    for k in mc:
         assert pred[k] == pytest.approx(mc[k], rel=0.25), (k, pred[k], mc[k])
-    # the reduced model's hop: right within 25 %, or flagged as not locally linear
-    ok = pred["hop_red"] == pytest.approx(mc["hop_red"], rel=0.25)
-    assert ok or U.UncertaintyFlag.REDUCED_HOP_NONLINEAR in unc.flags, (pred, mc)
+    # the user's fit lies within the scatter of the others: one draw of the same law
+    assert abs(np.mean(hop) - unc.wheel_hop_full.frequency_hz) < 4 * mc["hop_full_hz"]
 
 
 def test_supported_range_and_warnings(truth, car):
@@ -317,8 +345,8 @@ def test_reduced_hop_nonlinear_fires_where_the_reduction_switches(truth, car):
             for idx in (lay.re(e, p, k), lay.im(e, p, k)):
                 d[idx] = theta[idx]
 
-    def hop(c):
-        return build(modal_model(theta + c * d, j, None), car).wheel_hop_hz
+    def hop(c):  # the paper's plain balred: the reduction that trades the hop away
+        return build(modal_model(theta + c * d, j, None), car, band_hz=None).wheel_hop_hz
 
     assert hop(0.0) < 13.0 < 17.0 < hop(0.5)  # hop kept at c = 0, torsion kept at 0.5
     a, b = 0.15, 0.32
@@ -330,13 +358,20 @@ def test_reduced_hop_nonlinear_fires_where_the_reduction_switches(truth, car):
     sd = 0.04
     assert hop(c0 + sd) - hop(c0) > 0.1 and hop(c0 - sd) - hop(c0) > 0.05  # Hz: not flat
     model = modal_model(theta + c0 * d, j, None)
-    unc = U.propagate(model, np.outer(sd * d, sd * d), car, "FL", np.array([12.0]), order=6)
+    unc = U.propagate(
+        model, np.outer(sd * d, sd * d), car, "FL", np.array([12.0]), order=6, band_hz=None
+    )
     assert U.UncertaintyFlag.REDUCED_HOP_NONLINEAR in unc.flags
     assert U.UncertaintyFlag.REDUCED_HOP_UNMATCHED not in unc.flags  # smooth at 0.05 sd
     assert unc.wheel_hop.frequency_hz_std < 0.05  # what the delta method claims
     sd = 0.002
     linear = U.propagate(
-        modal_model(theta, j, None), np.outer(sd * d, sd * d), car, "FL", np.array([12.0])
+        modal_model(theta, j, None),
+        np.outer(sd * d, sd * d),
+        car,
+        "FL",
+        np.array([12.0]),
+        band_hz=None,
     )
     assert U.UncertaintyFlag.REDUCED_HOP_NONLINEAR not in linear.flags
     # and its standard error is the central difference of build() itself (c = +-sd)
@@ -359,12 +394,28 @@ def test_reduced_hop_nonlinear_silent_on_a_noise_free_fit(car):
     data = Path(__file__).parents[1] / "data" / "fox"
     idf = fit_step_tests(read_step_tests(data), 5, constraints=True)
     cov = U.model_covariance(idf)
-    unc = U.propagate(idf.model, cov, car, "FL", np.geomspace(0.5, 40.0, 30), order=6)
+    # the plain balred's round-off (its Cholesky-type gramian factors, gqcar.lti.reduction)
+    f = np.geomspace(0.5, 40.0, 30)
+    unc = U.propagate(idf.model, cov, car, "FL", f, order=6, band_hz=None)
     assert U.UncertaintyFlag.REDUCED_HOP_NONLINEAR not in unc.flags
     assert U.UncertaintyFlag.REDUCED_HOP_AT_RESOLUTION in unc.flags
     # the round-off it is measured against is real and far above machine precision
     sig, om, r, D = U.modal_arrays(idf.model)
     theta0 = U.pack(sig, om, r, D)
     p = 2 * np.pi * unc.wheel_hop.frequency_hz
-    delta = U.reduction_resolution(theta0, cov.axes, 5, car, 0, 6, "matchdc", "keep", 1j * p)
+    delta = U.reduction_resolution(theta0, cov.axes, 5, car, 0, 6, "matchdc", "keep", None, 1j * p)
     assert 1e-12 * p < delta < 1e-4 * p
+
+
+def test_conditioned_axes_give_the_schur_complement():
+    """Holding parameters fixed leaves the conditional (Schur-complement) covariance."""
+    rng = np.random.default_rng(3)
+    L = rng.normal(size=(4, 6)) * np.array([1e3, 1.0, 1e-6, 1e-9])[:, None]  # badly scaled
+    S = L @ L.T
+    held, rest = [0], [1, 2, 3]
+    want = S[np.ix_(rest, rest)] - np.outer(S[rest, 0], S[0, rest]) / S[0, 0]
+    Lc = U.conditioned_axes(L, np.array(held))
+    got = Lc @ Lc.T
+    assert np.allclose(got[0], 0.0, atol=1e-12 * np.sqrt(S[0, 0]))
+    scale = np.sqrt(np.outer(np.diag(want), np.diag(want)))
+    np.testing.assert_allclose(got[np.ix_(rest, rest)] / scale, want / scale, atol=1e-9)

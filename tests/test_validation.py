@@ -62,7 +62,9 @@ def ref(fox_reference):
 
 @pytest.fixture(scope="module")
 def built(fox_recommended):
-    return build(fox_recommended.model, paper_baseline(), order=6, wheel="FL")
+    # the README rows are the paper's plain balred (the default balances over 0.5-20 Hz:
+    # on this car its hop is 2.1 % off against 1.2 %, docs/warnings.md has the sweep)
+    return build(fox_recommended.model, paper_baseline(), order=6, wheel="FL", band_hz=None)
 
 
 @pytest.fixture(scope="module")

@@ -12,6 +12,18 @@ feedthrough and transfer function (Appendix C form), the poles of G_red in Hz
 with their damping, the wheel-hop frequency from those poles and from eq. (27),
 and the classic quarter car of the same corner (Appendix D) beside it.
 
+**Which balanced reduction.**  The paper balances G_ii over all frequencies
+(``balred``).  On a car whose frame torsion sits next to the wheel hop that spends
+the states on the wrong poles; :func:`build` balances the frequency-limited
+gramians over 0.5-20 Hz instead (:data:`DEFAULT_REDUCTION_BAND_HZ`,
+:func:`gqcar.lti.band_limited.band_reduce`, MatchDC kept), the default that served
+best on a sweep of random vehicles (docs/warnings.md); ``band_hz=None`` is the
+paper's reduction.  Either way the build measures G_red against the full-order
+G_ii it has in hand (:func:`check_reduction`: the error over 0.1-100 Hz, each
+dominant pole pair against the nearest dominant mode, the two wheel hops) and its
+warnings rest on those measures; :func:`order_advice` names the smallest order
+that passes, with the plain reduction's error bound.
+
 **The strictly-proper choice.**  Singular-perturbation reduction
 (``method="matchdc"``, Matlab's ``balred`` with 'MatchDC', the paper's footnote
 11) of a strictly proper G_ii gives a reduced model with a feedthrough
@@ -44,16 +56,26 @@ frequency-domain chain, :func:`frequency_domain_g_ii`, still works).
 from __future__ import annotations
 
 import enum
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 
 from gqcar.chain import chain_frequency_response, ground_to_body, maxwell_poles
 from gqcar.corners import CORNERS, corner_index
-from gqcar.lti.modes import HOP_BAND_HZ, HOP_MAX_DAMPING, Mode, modes_of, real_poles, wheel_hop_mode
-from gqcar.lti.reduction import BalredResult, balred
+from gqcar.lti.modes import (
+    HOP_BAND_HZ,
+    HOP_MAX_DAMPING,
+    Mode,
+    NoWheelHopError,
+    modes_of,
+    real_poles,
+    wheel_hop_mode,
+)
+from gqcar.lti.reduction import BalredResult, balred, hankel_singular_values
 from gqcar.lti.residualize import residualize
 from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
@@ -74,15 +96,21 @@ from gqcar.uncertainty import (
 FORMAT = "gqcar.Result/1"
 
 __all__ = [
+    "DEFAULT_REDUCTION_BAND_HZ",
     "HOP_BAND_HZ",
     "HOP_MAX_DAMPING",
     "BuildFlag",
     "BuildResult",
     "BuildWarning",
+    "ModalSISO",
     "ModelFormStatus",
+    "OrderAdvice",
+    "ReductionCheck",
     "Sampling",
     "UnstableChainError",
     "build",
+    "check_reduction",
+    "order_advice",
     "frequency_domain_g_ii",
     "residualize_maxwell_artefacts",
     "poly_text",
@@ -118,8 +146,27 @@ ARTEFACT_POLE_FACTOR = 100.0
 """An unstable real pole of G beyond this multiple of the fastest identified mode
 (|p_k| of the fit) is a Maxwell artefact of the static compliance and is residualised."""
 
-HSV_WARN_RATIO = 0.01
-"""A first discarded Hankel singular value above this fraction of the largest is reported."""
+CHECK_BAND_HZ = (0.1, 100.0)
+"""Where :func:`check_reduction` measures G_red against the full-order G_ii (Figure 11's band)."""
+REDUCTION_ERROR_LIMIT = 0.08
+"""``max |G_red - G_ii| / max |G_ii|`` over :data:`CHECK_BAND_HZ` above this is reported
+(calibrated by ``benchmarks/bench_warnings.py``, docs/warnings.md)."""
+MODE_SHIFT_LIMIT = 0.02
+"""A dominant pole pair of G_red further than this (relative, natural frequency) from the
+nearest dominant mode of G_ii is reported (docs/warnings.md)."""
+HOP_SHIFT_LIMIT = 0.08
+"""G_red's wheel hop further than this (relative) from G_ii's is reported (docs/warnings.md)."""
+DOMINANCE = 0.05
+"""A pole pair is *dominant* when its own peak ``|r/(j w - p) + conj|`` at ``w = |p|`` is at
+least this fraction of max |G_ii|: a pair below it cannot move |G| by a tenth of the peak on
+its own, so its frequency is not a claim about a mode of the car."""
+DEFAULT_BAND_HZ = (0.5, 20.0)
+"""The band of the frequency-limited reduction (:func:`gqcar.lti.band_limited.band_reduce`)."""
+DEFAULT_REDUCTION_BAND_HZ: tuple[float, float] | None = DEFAULT_BAND_HZ
+""":func:`build`'s default ``band_hz`` (None: the paper's plain balanced reduction); chosen on
+the sweep of ``benchmarks/bench_warnings.py`` (docs/warnings.md)."""
+RECOMMEND_MAX_ORDER = 14
+"""The highest order :func:`order_advice` tries."""
 HOP_WARN_RATIO = 1.2
 """A reduced-model hop pair further than this factor from eq. (27) is reported as not the hop."""
 
@@ -133,10 +180,23 @@ class BuildFlag(enum.Enum):
     (``warnings``) and the member names (``flags``).
     """
 
-    HANKEL_VALUE_DISCARDED = (
-        "order {order} discards a Hankel singular value of {hsv:.3g} "
-        "({percent:.1f}% of the largest; error bound {error_bound:.3g}): G_red misses a mode "
-        "of G_ii; order {better} keeps every value above {limit_percent:g}%"
+    REDUCTION_ERROR = (
+        "G_red departs from the full-order G_ii by {percent:.1f}% of max |G_ii| "
+        "(at {at_hz:.3g} Hz; measured over {low_hz:g}-{high_hz:g} Hz, limit "
+        "{limit_percent:g}%): {advice}"
+    )
+    REDUCED_MODE_SHIFTED = (
+        "the pole pair of G_red at {frequency_hz:.3g} Hz lies {percent:.1f}% from the nearest "
+        "mode of the full-order G_ii ({full_hz:.3g} Hz; limit {limit_percent:g}%): it stands "
+        "for no mode of the car: {advice}"
+    )
+    REDUCED_HOP_SHIFTED = (
+        "the wheel hop of G_red, {hop_hz:.3g} Hz, is {percent:.1f}% from that of the "
+        "full-order G_ii ({full_hz:.3g} Hz; limit {limit_percent:g}%): {advice}"
+    )
+    REDUCED_UNSTABLE = (
+        "G_red of order {order} is unstable (the frequency-limited reduction does not "
+        "preserve stability): {advice}"
     )
     NO_HOP_PAIR = (
         "G_red has no pole pair near the wheel-hop estimate of eq. (27) ({eq27_hz:.2f} Hz): "
@@ -177,6 +237,228 @@ _SUPPORT_FLAGS = {
     SupportFlag.POLE_ABOVE: BuildFlag.POLE_ABOVE_SUPPORTED_RANGE,
     SupportFlag.POLE_BELOW: BuildFlag.POLE_BELOW_SUPPORTED_RANGE,
 }
+
+
+class ModalSISO:
+    """A SISO system in modal form (eigen-decomposition of A): poles, residues, feedthrough.
+
+    ``G(s) = D + sum_k r_k / (s - p_k)`` (Gilbert's realisation; eq. (6)'s form).  The
+    residues give each pole pair's own peak, what :data:`DOMINANCE` measures, and a
+    response in O(n) per frequency for systems too large for a dense solve per point.
+    """
+
+    def __init__(self, sys: StateSpace):
+        if not sys.is_siso:
+            raise ValueError("ModalSISO needs a SISO system")
+        self.system = sys
+        lam, V = scipy.linalg.eig(sys.A)
+        self.poles = lam
+        self.residues = (sys.C @ V)[0] * np.linalg.solve(V, sys.B.astype(complex))[:, 0]
+        self.feedthrough = float(sys.D[0, 0])
+
+    def response(self, s: np.ndarray) -> np.ndarray:
+        """G(s) at complex ``s``: a dense solve per point for small systems (exact), the
+        modal sum beyond 100 states (round-off of order cond(V) eps)."""
+        s = np.asarray(s, complex)
+        if self.system.n_states <= 100:
+            return self.system.frequency_response(s)[:, 0, 0]
+        return self.feedthrough + np.sum(
+            self.residues[None, :] / (s[:, None] - self.poles[None, :]), axis=1
+        )
+
+    def pair_peaks(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(p, peak)``: the upper-half-plane poles and each pair's ``|r/(j w - p) +
+        conj(r)/(j w - conj p)|`` at ``w = |p|`` (its own resonance peak)."""
+        up = self.poles.imag > 1e-9 * np.abs(self.poles)
+        p, r = self.poles[up], self.residues[up]
+        jw = 1j * np.abs(p)
+        return p, np.abs(r / (jw - p) + np.conj(r) / (jw - np.conj(p)))
+
+
+@dataclass(frozen=True)
+class ReductionCheck:
+    """G_red measured against the full-order G_ii it was reduced from (:func:`check_reduction`).
+
+    Attributes:
+        error_relative: ``max |G_red - G_ii|`` over :data:`CHECK_BAND_HZ` / ``max |G_ii|``.
+        error_at_hz: where that maximum lies.
+        band_error_relative: the same over :data:`DEFAULT_BAND_HZ` (relative to the band's
+            peak).
+        mode_shift: the largest relative distance (natural frequency) of a dominant pole
+            pair of G_red other than its hop from the nearest dominant mode of G_ii
+            (:data:`DOMINANCE`; 0 when G_red has no such pair).
+        mode_hz, mode_full_hz: that pair and its nearest mode (None: no pair).
+        hop_hz, full_hop_hz: the wheel hop of G_red and of G_ii (the pole pair nearest
+            eq. (27), :func:`gqcar.lti.modes.wheel_hop_mode`, for both).
+        hop_shift: ``|hop_hz / full_hop_hz - 1|``.
+        stable: G_red is asymptotically stable.
+    """
+
+    error_relative: float
+    error_at_hz: float
+    band_error_relative: float
+    mode_shift: float
+    mode_hz: float | None
+    mode_full_hz: float | None
+    hop_hz: float
+    full_hop_hz: float
+    hop_shift: float
+    stable: bool
+
+    @property
+    def acceptable(self) -> bool:
+        """No limit exceeded (:data:`REDUCTION_ERROR_LIMIT`, :data:`MODE_SHIFT_LIMIT`,
+        :data:`HOP_SHIFT_LIMIT`) and stable."""
+        return (
+            self.stable
+            and self.error_relative <= REDUCTION_ERROR_LIMIT
+            and self.mode_shift <= MODE_SHIFT_LIMIT
+            and self.hop_shift <= HOP_SHIFT_LIMIT
+        )
+
+    def to_dict(self) -> dict:
+        return {k: (float(v) if isinstance(v, float) else v) for k, v in vars(self).items()}
+
+    def describe(self) -> str:
+        """One line for the build report."""
+        mode = (
+            "no dominant pair off a mode"
+            if self.mode_hz is None
+            else f"dominant pairs within {100 * self.mode_shift:.1f}% of a mode"
+        )
+        return (
+            f"largest error {100 * self.error_relative:.2f}% of max |G_ii| (at "
+            f"{self.error_at_hz:.3g} Hz), {100 * self.band_error_relative:.2f}% in "
+            f"{DEFAULT_BAND_HZ[0]:g}-{DEFAULT_BAND_HZ[1]:g} Hz; hop {self.hop_hz:.2f} Hz against "
+            f"{self.full_hop_hz:.2f} Hz ({100 * self.hop_shift:.1f}%); {mode}"
+            + ("" if self.stable else "; UNSTABLE")
+        )
+
+
+def _check_grid(*systems: ModalSISO) -> np.ndarray:
+    """:data:`CHECK_BAND_HZ`, 400 log-spaced points plus every pole's natural and damped
+    frequency inside it (a resonance peak is never stepped over)."""
+    lo, hi = CHECK_BAND_HZ
+    extra = [np.abs(m.poles) / (2 * math.pi) for m in systems]
+    extra += [np.abs(m.poles.imag) / (2 * math.pi) for m in systems]
+    f = np.concatenate([np.geomspace(lo, hi, 400), *extra])
+    return np.unique(f[(f >= lo) & (f <= hi)])
+
+
+def check_reduction(
+    full: StateSpace | ModalSISO, reduced: StateSpace, eq27_hz: float
+) -> ReductionCheck:
+    """Measure G_red against the full-order G_ii (what the reduction's warnings rest on).
+
+    The build has G_ii in hand, so the reduction's error need not be guessed from its
+    Hankel singular values: this measures it -- the largest ``|G_red - G_ii|`` over
+    :data:`CHECK_BAND_HZ`, each dominant pole pair of G_red against the nearest dominant
+    mode of G_ii, and the two wheel hops (section 8; the hop of section 10.2).
+    """
+    fm = full if isinstance(full, ModalSISO) else ModalSISO(full)
+    rm = ModalSISO(reduced)
+    f = _check_grid(fm, rm)
+    s = 2j * np.pi * f
+    g, r = fm.response(s), rm.response(s)
+    err = np.abs(r - g)
+    gmax = float(np.max(np.abs(g)))
+    k = int(np.argmax(err))
+    inb = (f >= DEFAULT_BAND_HZ[0]) & (f <= DEFAULT_BAND_HZ[1])
+    band_err = float(np.max(err[inb]) / np.max(np.abs(g[inb])))
+    hop_red = wheel_hop_mode(modes_of(rm.poles), eq27_hz)
+    hop_full = wheel_hop_mode(modes_of(fm.poles), eq27_hz)
+    pf, peak_f = fm.pair_peaks()
+    pr, peak_r = rm.pair_peaks()
+    full_hz = np.abs(pf[peak_f >= DOMINANCE * gmax]) / (2 * math.pi)
+    shift, at, near_hz = 0.0, None, None
+    for p in pr[peak_r >= DOMINANCE * gmax]:
+        hz = abs(p) / (2 * math.pi)
+        if abs(p - hop_red.pole) <= 1e-9 * abs(p) or full_hz.size == 0:
+            continue
+        near = float(full_hz[np.argmin(np.abs(np.log(full_hz / hz)))])
+        d = abs(hz / near - 1.0)
+        if d > shift:
+            shift, at, near_hz = d, float(hz), near
+    return ReductionCheck(
+        error_relative=float(err[k] / gmax),
+        error_at_hz=float(f[k]),
+        band_error_relative=band_err,
+        mode_shift=float(shift),
+        mode_hz=at,
+        mode_full_hz=near_hz,
+        hop_hz=float(hop_red.frequency_hz),
+        full_hop_hz=float(hop_full.frequency_hz),
+        hop_shift=float(abs(hop_red.frequency_hz / hop_full.frequency_hz - 1.0)),
+        stable=bool(np.all(rm.poles.real < 0.0)),
+    )
+
+
+@dataclass(frozen=True)
+class OrderAdvice:
+    """The orders of the reduction tried, and the smallest acceptable one (:func:`order_advice`).
+
+    Attributes:
+        recommended_order: the smallest order whose :class:`ReductionCheck` is
+            acceptable (None: none up to :data:`RECOMMEND_MAX_ORDER`).
+        rows: per order ``(order, ReductionCheck, error_bound)``; ``error_bound`` is
+            ``2 sum(discarded Hankel values) / max |G_ii|`` of plain balanced reduction
+            (Glover 1984) -- a bound for the plain reduction only; a frequency-limited one
+            has none and its measured error is the figure.
+        band_hz: the reduction's band (None: plain balanced).
+    """
+
+    recommended_order: int | None
+    rows: tuple[tuple[int, ReductionCheck, float], ...]
+    band_hz: tuple[float, float] | None
+
+    def to_dict(self) -> dict:
+        return {
+            "recommended_order": self.recommended_order,
+            "band_hz": None if self.band_hz is None else list(self.band_hz),
+            "orders": [
+                {"order": n, **c.to_dict(), "error_bound_relative": _finite_or_none(b)}
+                for n, c, b in self.rows
+            ],
+        }
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def order_advice(
+    G_ii: StateSpace,
+    eq27_hz: float,
+    *,
+    method: str = "matchdc",
+    proper: str = "keep",
+    band_hz: tuple[float, float] | None = None,
+    max_order: int = RECOMMEND_MAX_ORDER,
+    stop_at_first: bool = True,
+) -> OrderAdvice:
+    """Reduce G_ii at orders 2, 3, ... and check each (:func:`check_reduction`).
+
+    The recommended order is the smallest that keeps the hop pair and the dominant modes
+    (within :data:`HOP_SHIFT_LIMIT` and :data:`MODE_SHIFT_LIMIT`), stays within
+    :data:`REDUCTION_ERROR_LIMIT` of G_ii and is stable.  ``stop_at_first``: stop there.
+    """
+    fm = ModalSISO(G_ii)
+    gmax = float(np.max(np.abs(fm.response(2j * np.pi * _check_grid(fm)))))
+    hsv = hankel_singular_values(G_ii)
+    n_max = min(int(max_order), int(np.sum(hsv > 1e-10 * hsv[0])))
+    rows, best = [], None
+    for n in range(2, n_max + 1):
+        try:
+            red = balred(G_ii, n, method=method, proper=proper, band_hz=band_hz)
+            c = check_reduction(fm, red.reduced, eq27_hz)
+        except (ValueError, np.linalg.LinAlgError, NoWheelHopError):
+            continue
+        rows.append((n, c, float(2.0 * np.sum(hsv[n:]) / gmax)))
+        if c.acceptable and best is None:
+            best = n
+            if stop_at_first:
+                break
+    return OrderAdvice(best, tuple(rows), band_hz)
 
 
 @dataclass(frozen=True)
@@ -275,6 +557,8 @@ class BuildResult:
     wheel_hop_mode: Mode
     wheel_hop_eq27_hz: float
     quarter_car: QuarterCar
+    check: ReductionCheck
+    """G_red measured against G_ii (:func:`check_reduction`): what the flags rest on."""
     extra: dict = field(default_factory=dict)
     residualized: tuple[float, ...] = ()
     """Unstable Maxwell-artefact poles of G (rad/s) replaced by their steady state."""
@@ -322,31 +606,69 @@ class BuildResult:
     def diagnostics(self) -> tuple[BuildWarning, ...]:
         """The build's doubts as data: :class:`BuildWarning` (a :class:`BuildFlag` and numbers).
 
-        * :attr:`BuildFlag.HANKEL_VALUE_DISCARDED`: ``2 * sum(discarded HSV)`` bounds the
-          H-infinity error of the reduction; a first discarded value above
-          :data:`HSV_WARN_RATIO` of the largest means a mode of G_ii is missing from
-          G_red (the reference vehicle's 18.4 Hz frame torsion at order 6);
+        The reduction's flags rest on G_red *measured* against the full-order G_ii
+        (:attr:`check`, :func:`check_reduction`), with limits calibrated on a sweep of
+        random vehicles (docs/warnings.md):
+
+        * :attr:`BuildFlag.REDUCTION_ERROR`: ``max |G_red - G_ii| / max |G_ii|`` above
+          :data:`REDUCTION_ERROR_LIMIT`;
+        * :attr:`BuildFlag.REDUCED_MODE_SHIFTED`: a dominant pole pair of G_red further
+          than :data:`MODE_SHIFT_LIMIT` from every dominant mode of G_ii;
+        * :attr:`BuildFlag.REDUCED_HOP_SHIFTED`: G_red's hop further than
+          :data:`HOP_SHIFT_LIMIT` from G_ii's;
+        * :attr:`BuildFlag.REDUCED_UNSTABLE`: G_red has a pole in the right half-plane;
         * :attr:`BuildFlag.NO_HOP_PAIR`: the pair of G_red nearest eq. (27) is further
           than :data:`HOP_WARN_RATIO` from it;
         * the supported-range and model-form flags (:attr:`input_diagnostics`).
+
+        Each reduction flag names the order :func:`order_advice` recommends.
         """
         out = []
-        hsv = self.hsv
-        if self.order < hsv.size and hsv[self.order] > HSV_WARN_RATIO * hsv[0]:
-            better = next(
-                (k for k in range(self.order + 1, hsv.size) if hsv[k] <= HSV_WARN_RATIO * hsv[0]),
-                hsv.size,
-            )
+        c = self.check
+        if not c.stable:
             out.append(
                 BuildWarning(
-                    BuildFlag.HANKEL_VALUE_DISCARDED,
+                    BuildFlag.REDUCED_UNSTABLE,
+                    {"order": int(self.order), "advice": self.advice_text},
+                )
+            )
+        if c.error_relative > REDUCTION_ERROR_LIMIT:
+            out.append(
+                BuildWarning(
+                    BuildFlag.REDUCTION_ERROR,
                     {
-                        "order": int(self.order),
-                        "hsv": float(hsv[self.order]),
-                        "percent": float(100 * hsv[self.order] / hsv[0]),
-                        "error_bound": float(self.reduction.error_bound),
-                        "better": int(better),
-                        "limit_percent": 100 * HSV_WARN_RATIO,
+                        "percent": 100 * c.error_relative,
+                        "at_hz": c.error_at_hz,
+                        "low_hz": CHECK_BAND_HZ[0],
+                        "high_hz": CHECK_BAND_HZ[1],
+                        "limit_percent": 100 * REDUCTION_ERROR_LIMIT,
+                        "advice": self.advice_text,
+                    },
+                )
+            )
+        if c.mode_shift > MODE_SHIFT_LIMIT:
+            out.append(
+                BuildWarning(
+                    BuildFlag.REDUCED_MODE_SHIFTED,
+                    {
+                        "frequency_hz": float(c.mode_hz),
+                        "full_hz": float(c.mode_full_hz),
+                        "percent": 100 * c.mode_shift,
+                        "limit_percent": 100 * MODE_SHIFT_LIMIT,
+                        "advice": self.advice_text,
+                    },
+                )
+            )
+        if c.hop_shift > HOP_SHIFT_LIMIT:
+            out.append(
+                BuildWarning(
+                    BuildFlag.REDUCED_HOP_SHIFTED,
+                    {
+                        "hop_hz": c.hop_hz,
+                        "full_hz": c.full_hop_hz,
+                        "percent": 100 * c.hop_shift,
+                        "limit_percent": 100 * HOP_SHIFT_LIMIT,
+                        "advice": self.advice_text,
                     },
                 )
             )
@@ -359,6 +681,33 @@ class BuildResult:
                 )
             )
         return tuple(out) + tuple(self.input_diagnostics)
+
+    @functools.cached_property
+    def order_advice(self) -> OrderAdvice:
+        """Orders 2 ... of the same reduction checked against G_ii (:func:`order_advice`)."""
+        return order_advice(
+            self.G_ii,
+            self.wheel_hop_eq27_hz,
+            method=self.reduction.method,
+            proper=self.reduction.proper,
+            band_hz=self.reduction.band_hz,
+        )
+
+    @property
+    def advice_text(self) -> str:
+        """What to do about a flagged reduction: the recommended order, or why there is none."""
+        a = self.order_advice
+        if a.recommended_order is None:
+            return (
+                f"no order up to {RECOMMEND_MAX_ORDER} of this reduction passes; use the "
+                "full-order G_ii (RESULT.json uncertainty, Figure 11) or another band"
+            )
+        n, c, bound = next(r for r in a.rows if r[0] == a.recommended_order)
+        b = "" if not math.isfinite(bound) else f", plain-balanced bound {100 * bound:.1f}%"
+        return (
+            f"order {n} keeps the hop ({c.hop_hz:.2f} Hz) within {100 * c.error_relative:.1f}% "
+            f"of G_ii{b} (--order {n})"
+        )
 
     @property
     def flags(self) -> frozenset[BuildFlag]:
@@ -430,7 +779,8 @@ class BuildResult:
                 "feedthrough": float(self.reduced.D[0, 0]),
                 "feedthrough_from_reduction": self.D_red,
                 "dc_gain": self.dc_gain_reduced,
-                "error_bound_hinf": self.reduction.error_bound,
+                "error_bound_hinf": _finite_or_none(self.reduction.error_bound),
+                "band_hz": None if self.reduction.band_hz is None else list(self.reduction.band_hz),
                 "poles": [
                     {"frequency_hz": m.frequency_hz, "damping_ratio": m.damping_ratio}
                     for m in self.modes
@@ -448,6 +798,8 @@ class BuildResult:
             "flags": [w.flag.name for w in self.diagnostics],
             "diagnostics": [w.to_dict() for w in self.diagnostics],
             "supported_range": None if self.supported is None else self.supported.to_dict(),
+            "reduction_check": self.check.to_dict(),
+            "order_advice": self.order_advice.to_dict(),
             "model_form": self._model_form_json(),
             "quarter_car": {
                 "sprung_mass_kg": qc.sprung_mass_kg,
@@ -493,7 +845,12 @@ class BuildResult:
             f"G_{corner_index(self.wheel) + 1}{corner_index(self.wheel) + 1} "
             f"(ground under {self.wheel} -> body point {self.wheel})",
             f"  full order {self.full_order} (4x4 G), reduced order {self.order} "
-            f"(method {self.reduction.method}, proper={self.reduction.proper})",
+            f"(method {self.reduction.method}, proper={self.reduction.proper}, "
+            + (
+                "plain balanced)"
+                if self.reduction.band_hz is None
+                else "balanced over {:g}-{:g} Hz)".format(*self.reduction.band_hz)
+            ),
             f"  DC gain: full {self.dc_gain:.6g}, reduced {self.dc_gain_reduced:.6g} m/m "
             f"(quarter car: 1)",
             f"  feedthrough of the reduction D_red = {self.D_red:.3g}"
@@ -519,6 +876,7 @@ class BuildResult:
             f"  wheel hop: {self.wheel_hop_hz:.2f} Hz from the poles of G_red, "
             f"{self.wheel_hop_eq27_hz:.2f} Hz from eq. (27)",
             f"  G_red(s) = {self.tf_text()}",
+            f"  G_red against the full-order G_ii: {self.check.describe()}",
         ]
         if self.uncertainty is not None:
             lines.append(
@@ -580,6 +938,7 @@ def build(
     wheel: str = "FL",
     method: str = "matchdc",
     proper: str = "keep",
+    band_hz: tuple[float, float] | None = DEFAULT_REDUCTION_BAND_HZ,
     covariance: ModelCovariance | None = None,
     uncertainty_grid_hz: np.ndarray | None = None,
     sampling: Sampling | None = None,
@@ -595,6 +954,11 @@ def build(
         wheel: corner i of G_ii.
         method: ``"matchdc"`` (singular perturbation, DC gain exact) or ``"truncate"``.
         proper: ``"keep"`` (default) or ``"drop"`` the reduced feedthrough (module docstring).
+        band_hz: balance over this band (Hz; frequency-limited balanced reduction,
+            :func:`gqcar.lti.band_limited.band_reduce`, with ``method`` as above) or, with
+            None, over all frequencies (the paper's plain ``balred``).  The default,
+            :data:`DEFAULT_REDUCTION_BAND_HZ`, is the one that served best on the sweep of
+            docs/warnings.md.
         covariance: the fit's parameter covariance (MODEL.json ``covariance``); with it
             the result carries :attr:`BuildResult.uncertainty` on ``uncertainty_grid_hz``
             (default :func:`gqcar.uncertainty.default_frequency_grid`).
@@ -642,7 +1006,9 @@ def build(
             bad,
         )
     G_ii = G.subsystem(i, i)
-    red = balred(G_ii, int(order), method=method, proper=proper)
+    if band_hz is not None:
+        band_hz = (float(band_hz[0]), float(band_hz[1]))
+    red = balred(G_ii, int(order), method=method, proper=proper, band_hz=band_hz)
     num, den = red.tf()
     poles = red.reduced.poles()
     modes = modes_of(poles)
@@ -650,6 +1016,7 @@ def build(
     qc = QuarterCar.from_car(car, wheel)
     eq27 = qc.wheel_hop_eq27_hz()
     hop = wheel_hop_mode(modes, eq27)
+    check = check_reduction(G_ii, red.reduced, eq27)
     unc = (
         None
         if covariance is None
@@ -662,6 +1029,7 @@ def build(
             order=int(order),
             method=method,
             proper=proper,
+            band_hz=band_hz,
         )
     )
     rng, extra = _support(unc, model, sampling, hop, modes)
@@ -694,6 +1062,7 @@ def build(
         wheel_hop_mode=hop,
         wheel_hop_eq27_hz=eq27,
         quarter_car=qc,
+        check=check,
         residualized=residualized,
         uncertainty=unc,
         sampling=sampling,

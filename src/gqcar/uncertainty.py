@@ -761,6 +761,14 @@ class UncertaintyFlag(Enum):
         "the fit's Jacobian is rank-deficient: some parameter combination is not determined "
         "by the data and got no variance, so the standard errors are lower bounds"
     )
+    RESIDUAL_POLES_HELD = (
+        "the poles of the fit's residual pairs (the trace of the modes above the band) are "
+        "held where the fit put them; their coefficients carry their uncertainty"
+    )
+    STATIC_TERM_HELD = (
+        "the fit's static compliance is of round-off size: G_red's standard errors are "
+        "taken with it held at zero (the full-order ones keep it free)"
+    )
     REDUCTION_FAILED = (
         "the reduction of G_ii failed (e.g. an unstable G): G_red, its poles and its wheel "
         "hop have no propagated standard error"
@@ -1019,6 +1027,35 @@ def chain_tangents(theta: np.ndarray, n_pairs: int, car: CarParameters, s, L: np
 
 
 # --------------------------------------------------------------- propagate
+def conditioned_axes(L: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Axes of the covariance ``L L^T`` conditioned on the parameters ``rows`` held fixed.
+
+    With ``theta = theta0 + L z`` (z standard normal), holding ``L_h z = 0`` (``L_h`` the
+    held rows) leaves z in the null space of ``L_h``, spanned by the orthonormal columns
+    ``W`` of its SVD: the conditional covariance is ``(L W)(L W)^T`` (the Schur complement
+    of the held block, not the marginal: dropping the rows would cut the correlations
+    that make the held parameters and their coefficients well determined together).
+    Exact in ``L``'s own scaling: no eigenvalue of a badly scaled matrix is cut.
+    """
+    Lh = L[rows]
+    sc = np.linalg.norm(Lh, axis=1)
+    Lh = Lh[sc > 0] / sc[sc > 0][:, None]  # row scaling leaves the null space as it is
+    if Lh.shape[0] == 0:
+        return L
+    _, sh, Vt = np.linalg.svd(Lh, full_matrices=True)
+    k = int(np.sum(sh > 1e-12 * sh[0]))
+    return L @ Vt[k:].T
+
+
+def residual_pair_indices(model) -> np.ndarray:
+    """Indices (pairs ordered as ``model.sigma``) of the fit's residual pairs, from
+    ``model.info["residual_pairs"]`` (MODEL.json ``info``; empty when not recorded)."""
+    info = getattr(model, "info", None) or {}
+    idx = np.asarray(info.get("residual_pairs", ()), int).ravel()
+    n = int(np.asarray(model.sigma).size)
+    return idx[(idx >= 0) & (idx < n)]
+
+
 @in_numerics
 def propagate(
     model,
@@ -1030,6 +1067,7 @@ def propagate(
     order: int | None = 6,
     method: str = "matchdc",
     proper: str = "keep",
+    band_hz: tuple[float, float] | None | str = "build",
 ) -> Uncertainty:
     """Linearised standard errors of G, G_ii, the DC gain, the poles and the wheel hop.
 
@@ -1039,16 +1077,22 @@ def propagate(
         car: the car of :func:`gqcar.build.build`.
         wheel: corner i of G_ii.
         freq_hz: grid (default :func:`default_frequency_grid`).
-        order, method, proper: the reduction of :func:`gqcar.build.build`
+        order, method, proper, band_hz: the reduction of :func:`gqcar.build.build`
+            (``band_hz="build"``: its default, :data:`gqcar.build.DEFAULT_REDUCTION_BAND_HZ`)
             (``order=None``: no reduced-model uncertainty, the fast path of
             :mod:`gqcar.plan`).
 
     Returns:
         :class:`Uncertainty`.
     """
-    from gqcar.build import HOP_BAND_HZ
-    from gqcar.lti.modes import wheel_hop_mode
-    from gqcar.quarter_car import QuarterCar, modes_of
+    from gqcar.build import DEFAULT_REDUCTION_BAND_HZ, HOP_BAND_HZ
+
+    if isinstance(band_hz, str):
+        if band_hz != "build":
+            raise ValueError(f"band_hz must be (low, high), None or 'build', got {band_hz!r}")
+        band_hz = DEFAULT_REDUCTION_BAND_HZ
+    from gqcar.lti.modes import modes_of, wheel_hop_mode
+    from gqcar.quarter_car import QuarterCar
 
     i = corner_index(wheel)
     sigma, omega, r, D = modal_arrays(model)
@@ -1062,6 +1106,18 @@ def propagate(
     if isinstance(covariance, ModelCovariance) and covariance.rank_deficient:
         flags.add(UncertaintyFlag.RANK_DEFICIENT)
     L = covariance.axes if isinstance(covariance, ModelCovariance) else _axes(cov)
+    held = residual_pair_indices(model)
+    if held.size:
+        # A residual pair (omega at 0 or pi/T, or a decay the sampling does not resolve) is
+        # the fit's trace of the modes above the band, the discrete-time counterpart of the
+        # static term (expfit.residual_pairs): its pole is no mode, and its sigma and omega
+        # are ill-determined (at omega ~ 0 the response is even in omega: the linearisation
+        # is degenerate, one standard error of omega spans the band).  Its coefficients keep
+        # their variance; its pole is held where the fit put it, as the fit treats it.
+        L = conditioned_axes(L, np.concatenate([held, j + held]))
+        L[held] = 0.0  # exactly (the projection leaves round-off)
+        L[j + held] = 0.0
+        flags.add(UncertaintyFlag.RESIDUAL_POLES_HELD)
     f = default_frequency_grid() if freq_hz is None else np.asarray(freq_hz, float).ravel()
     ca = _car_arrays(car)
     th = jnp.asarray(theta0)
@@ -1098,8 +1154,22 @@ def propagate(
         dlam = dlam @ L
         hop_full = _pole_std(complex(lam[k]), dlam)
         if order is not None:
+            args = (j, car, i, f, int(order), method, proper, band_hz, eq27)
             try:
-                red = _reduced_fd(theta0, L, j, car, i, f, int(order), method, proper, eq27)
+                try:
+                    red = _reduced_fd(theta0, L, *args)
+                except (ValueError, np.linalg.LinAlgError):
+                    if not (np.any(D != 0.0) and negligible_static(theta0, j)):
+                        raise
+                    # a round-off compliance (its Maxwell poles flip sign within its
+                    # standard error): G_red's differences with it held at zero
+                    # (conditioned on it); the full-order errors keep it free
+                    theta_r = theta0.copy()
+                    theta_r[-16:] = 0.0
+                    L_r = conditioned_axes(L, np.arange(theta0.size - 16, theta0.size))
+                    L_r[-16:] = 0.0  # exactly: a round-off compliance brings its poles back
+                    red = _reduced_fd(theta_r, L_r, *args)
+                    flags.add(UncertaintyFlag.STATIC_TERM_HELD)
             except (ValueError, np.linalg.LinAlgError):
                 flags.add(UncertaintyFlag.REDUCTION_FAILED)
             else:
@@ -1131,29 +1201,45 @@ def propagate(
     )
 
 
+STATIC_NEGLIGIBLE = 1e-9
+"""A static compliance below this fraction of the modes' own static receptance (max |r / p|)
+is round-off of a fitted term at zero (:func:`negligible_static`)."""
+
+
+def negligible_static(theta: np.ndarray, n_pairs: int) -> bool:
+    """The static compliance in ``theta`` is round-off (below :data:`STATIC_NEGLIGIBLE`).
+
+    A residual compliance fitted at ~1e-16 m/N (a fit whose residual pairs carry the
+    modes above the band) realises as Maxwell poles at ~1e14 rad/s whose sign flips
+    within its standard error: the perturbed chains of the reduced model's differences
+    are then numerically unstable although G hardly changes."""
+    sigma, omega, r, D = unpack(np.asarray(theta, float), n_pairs)
+    p = -np.asarray(sigma) + 1j * np.asarray(omega)
+    scale = float(np.max(np.abs(np.asarray(r) / p[None, None, :]))) if p.size else 0.0
+    return bool(np.max(np.abs(np.asarray(D))) <= STATIC_NEGLIGIBLE * scale)
+
+
 @in_numerics
-def reduced_model(theta, n_pairs, car, i, order, method, proper):
+def reduced_model(theta, n_pairs, car, i, order, method, proper, band_hz=None):
     """G_red of G_ii for parameters ``theta`` (numpy StateSpace), as :func:`gqcar.build.build`:
     :func:`gqcar.chain.ground_to_body` of the body block, element (i, i), ``balred``."""
+    from gqcar.build import residualize_maxwell_artefacts
     from gqcar.chain import ground_to_body
     from gqcar.lti.reduction import balred
 
-    static = bool(np.any(np.asarray(theta)[-16:] != 0.0))
-    body = tuple(np.asarray(m, float) for m in _body_jit(jnp.asarray(theta), n_pairs, static))
-    from gqcar.build import residualize_maxwell_artefacts
-
     theta = np.asarray(theta, float)
+    static = bool(np.any(theta[-16:] != 0.0))
+    body = tuple(np.asarray(m, float) for m in _body_jit(jnp.asarray(theta), n_pairs, static))
     fastest = float(np.max(np.hypot(theta[:n_pairs], theta[n_pairs : 2 * n_pairs])))
     G, _ = residualize_maxwell_artefacts(ground_to_body(body, car), fastest)
-    return balred(G.subsystem(i, i), order, method=method, proper=proper).reduced
+    return balred(G.subsystem(i, i), order, method=method, proper=proper, band_hz=band_hz).reduced
 
 
-def _reduced_fd(theta0, L, j, car, i, f, order, method, proper, eq27):
-    from gqcar.lti.modes import wheel_hop_mode
-    from gqcar.quarter_car import modes_of
+def _reduced_fd(theta0, L, j, car, i, f, order, method, proper, band_hz, eq27):
+    from gqcar.lti.modes import modes_of, wheel_hop_mode
 
     s = 2j * np.pi * f
-    nominal = reduced_model(theta0, j, car, i, order, method, proper)
+    nominal = reduced_model(theta0, j, car, i, order, method, proper, band_hz)
     modes0 = modes_of(nominal.poles())
     hop0 = wheel_hop_mode(modes0, eq27)
     p0 = np.array([m.pole for m in modes0])
@@ -1165,9 +1251,13 @@ def _reduced_fd(theta0, L, j, car, i, f, order, method, proper, eq27):
     ddc = np.zeros(r)
     lost = np.zeros(p0.size, bool)
     for a in range(r):
+        if not np.any(L[:, a]):  # a direction held fixed (residual poles): no change
+            continue
         out = []
         for sign in (1.0, -1.0):
-            red = reduced_model(theta0 + sign * h * L[:, a], j, car, i, order, method, proper)
+            red = reduced_model(
+                theta0 + sign * h * L[:, a], j, car, i, order, method, proper, band_hz
+            )
             p = red.poles()
             p = p[p.imag > 0]
             match = np.array([p[np.argmin(np.abs(p - q))] if p.size else np.nan for q in p0])
@@ -1188,7 +1278,7 @@ def _reduced_fd(theta0, L, j, car, i, f, order, method, proper, eq27):
     if hop is not None:
         df = np.real(np.conj(p0[k]) * dp[k]) / abs(p0[k])  # d|p| per standard deviation
         nonlinear, at_resolution = _hop_linearity(
-            theta0, L, j, car, i, order, method, proper, p0[k], df, h
+            theta0, L, j, car, i, order, method, proper, band_hz, p0[k], df, h
         )
     return (
         poles,
@@ -1209,7 +1299,9 @@ def _hop_of(red, p_ref: complex) -> float:
     return float(abs(p[np.argmin(np.abs(p - p_ref))])) if p.size else float("nan")
 
 
-def reduction_resolution(theta0, L, j, car, i, order, method, proper, p_ref: complex) -> float:
+def reduction_resolution(
+    theta0, L, j, car, i, order, method, proper, band_hz, p_ref: complex
+) -> float:
     """Round-off of the G_red hop |p| (rad/s): its largest change under void perturbations.
 
     The balanced reduction of a G_ii of several dozen states computes its poles to
@@ -1221,18 +1313,20 @@ def reduction_resolution(theta0, L, j, car, i, order, method, proper, p_ref: com
     a change inside the fitted model class that moves the hop by a millionth of its
     standard error) measure it; the largest deviation is kept (a conservative bound).
     """
-    hop0 = _hop_of(reduced_model(theta0, j, car, i, order, method, proper), p_ref)
+    hop0 = _hop_of(reduced_model(theta0, j, car, i, order, method, proper, band_hz), p_ref)
     rng = np.random.default_rng(0)  # fixed: the same result for the same model
     r = max(L.shape[1], 1)
     dev = []
     for _ in range(RESOLUTION_PROBES):
         z = rng.standard_normal(L.shape[1]) / math.sqrt(r)
         th = theta0 + RESOLUTION_STEP_SD * (L @ z)
-        dev.append(_hop_of(reduced_model(th, j, car, i, order, method, proper), p_ref) - hop0)
+        dev.append(
+            _hop_of(reduced_model(th, j, car, i, order, method, proper, band_hz), p_ref) - hop0
+        )
     return float(np.max(np.abs(dev)))
 
 
-def _hop_linearity(theta0, L, j, car, i, order, method, proper, p_hop, df, h):
+def _hop_linearity(theta0, L, j, car, i, order, method, proper, band_hz, p_hop, df, h):
     """``(nonlinear, at_resolution)`` of the G_red hop (flags REDUCED_HOP_NONLINEAR and
     REDUCED_HOP_AT_RESOLUTION).
 
@@ -1254,8 +1348,8 @@ def _hop_linearity(theta0, L, j, car, i, order, method, proper, p_hop, df, h):
     over all ``r`` axes, is more than :data:`NONLINEAR_RTOL` of ``S``: the G_red hop's
     standard error is mostly round-off (an upper bound).
     """
-    delta = reduction_resolution(theta0, L, j, car, i, order, method, proper, p_hop)
-    hop0 = _hop_of(reduced_model(theta0, j, car, i, order, method, proper), p_hop)
+    delta = reduction_resolution(theta0, L, j, car, i, order, method, proper, band_hz, p_hop)
+    hop0 = _hop_of(reduced_model(theta0, j, car, i, order, method, proper, band_hz), p_hop)
     r = df.size
     total = float(np.sqrt(np.sum(df**2)))
     tangent_noise = delta / (math.sqrt(2.0) * h)
@@ -1264,7 +1358,10 @@ def _hop_linearity(theta0, L, j, car, i, order, method, proper, p_hop, df, h):
     miss = []
     for a in top:
         fp, fm = (
-            _hop_of(reduced_model(theta0 + sg * L[:, a], j, car, i, order, method, proper), p_hop)
+            _hop_of(
+                reduced_model(theta0 + sg * L[:, a], j, car, i, order, method, proper, band_hz),
+                p_hop,
+            )
             for sg in (1.0, -1.0)
         )
         odd = (fp - fm) / 2.0 - df[a]  # the secant's departure from the tangent

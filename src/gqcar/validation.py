@@ -173,8 +173,7 @@ def compare_build(result, reference, f_hz: np.ndarray | None = None) -> Comparis
     qc = result.quarter_car_ss
     try:
         hop_full = None
-        from gqcar.lti.modes import wheel_hop_mode
-        from gqcar.quarter_car import modes_of
+        from gqcar.lti.modes import modes_of, wheel_hop_mode
 
         hop_full = wheel_hop_mode(modes_of(result.G_ii), result.wheel_hop_eq27_hz).frequency_hz
     except ValueError:

@@ -1,12 +1,18 @@
 """``gqcar build``: the chain H -> Hf -> Hn -> G and the reduced model of G_ii.
 
     gqcar build MODEL.json CAR.toml [--order 6] [--wheel FL] [--method matchdc|truncate]
-                [--proper keep|drop] [--compare MODEL2.json] -o RESULT.json [--plot DIR]
+                [--band LO_HZ HI_HZ | --plain] [--proper keep|drop] [--compare MODEL2.json]
+                -o RESULT.json [--plot DIR]
 
 Order, wheel and method default to the car TOML's optional [reduction]
 table, else 6, FL, matchdc; flags override.  --proper keep (default) keeps
 the feedthrough of the DC-matched reduced model; drop removes the s^n
-numerator term as the paper did by hand (Appendix C).  --plot DIR writes
+numerator term as the paper did by hand (Appendix C).  The reduction balances
+G_ii over 0.5-20 Hz (frequency-limited balanced reduction; --band LO_HZ HI_HZ
+another band), which kept the wheel hop best on a sweep of random vehicles
+(docs/warnings.md); --plain balances over all frequencies as the paper's
+balred did.  G_red is checked against the full-order G_ii (the measured
+error, its poles, its wheel hop); a warning names the order that passes.  --plot DIR writes
 Figure 11 (G_red vs full G_ii) and Figure 17 (vs the classic quarter car)
 into DIR, which is created if missing (a file of that name is an error).
 With the fit's covariance the report gives standard errors, names the
@@ -38,6 +44,7 @@ __all__ = [
     "check_output_file",
     "fit_context",
     "read_model",
+    "reduction_band",
     "run",
     "settings",
 ]
@@ -59,6 +66,20 @@ def add_parser(subparsers) -> None:
     p.add_argument("--wheel", default=None, help="FL, FR, RL or RR (default FL)")
     p.add_argument("--method", default=None, help="matchdc (default) or truncate")
     p.add_argument("--proper", default="keep", help="keep (default) or drop the s^n term")
+    band = p.add_mutually_exclusive_group()
+    band.add_argument(
+        "--band",
+        nargs=2,
+        type=float,
+        default=None,
+        metavar=("LO_HZ", "HI_HZ"),
+        help="balance G_ii over this band (default 0.5 20)",
+    )
+    band.add_argument(
+        "--plain",
+        action="store_true",
+        help="plain balanced reduction over all frequencies (the paper's balred)",
+    )
     p.add_argument("-o", "--output", required=True, help="RESULT.json to write")
     p.add_argument(
         "--plot", default=None, metavar="DIR", help="write Figures 11 and 17 into DIR (created)"
@@ -121,8 +142,31 @@ def settings(args, car) -> tuple[int, str, str]:
     return int(order), wheel, method
 
 
-def order_limit(model, car, wheel: str) -> int:
-    """Largest reduced order of G_ii: its numerically minimal order (Hankel values > 1e-14 s1)."""
+def reduction_band(args) -> tuple[float, float] | None:
+    """``--band LO HI`` (checked), None for ``--plain``, else the build's default band."""
+    import math
+
+    from gqcar.build import DEFAULT_REDUCTION_BAND_HZ
+
+    if getattr(args, "plain", False):
+        return None
+    band = getattr(args, "band", None)
+    if band is None:
+        return DEFAULT_REDUCTION_BAND_HZ
+    lo, hi = (float(x) for x in band)
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 <= lo < hi):
+        raise InputError(
+            f"--band: needs two frequencies 0 <= LO_HZ < HI_HZ, got {lo:g} {hi:g}; "
+            "e.g. --band 0.5 20"
+        )
+    return (lo, hi)
+
+
+def order_limit(model, car, wheel: str, band_hz: tuple[float, float] | None = None) -> int:
+    """Largest reduced order of G_ii: its numerically minimal order (Hankel values > 1e-14 s1).
+
+    The same with ``band_hz``: an order above the states the band gramians see is the
+    plain reduction (:func:`gqcar.lti.reduction.balred`)."""
     import numpy as np
 
     from gqcar.chain import ground_to_body
@@ -130,14 +174,17 @@ def order_limit(model, car, wheel: str) -> int:
     from gqcar.lti.reduction import hankel_singular_values
 
     i = corner_index(wheel)
-    hsv = hankel_singular_values(ground_to_body(model, car).subsystem(i, i))
+    g = ground_to_body(model, car).subsystem(i, i)
+    hsv = hankel_singular_values(g)
     return int(np.sum(hsv > 1e-14 * hsv[0])) if hsv.size else 0
 
 
-def check_order(model, car, order: int, wheel: str, source: str) -> None:
+def check_order(
+    model, car, order: int, wheel: str, source: str, band_hz: tuple[float, float] | None = None
+) -> None:
     """``1 <= order <= order_limit``, one message for both ends."""
     try:
-        limit = order_limit(model, car, wheel)
+        limit = order_limit(model, car, wheel, band_hz)
     except ValueError as e:  # the chain itself cannot be built for this model
         raise InputError(f"{source}: {' '.join(str(e).split())}") from None
     if not 1 <= order <= limit:
@@ -198,11 +245,12 @@ def run(args) -> int:
                 f"{args.compare}: --compare: has {other.n_pairs} pairs like {args.model}; "
                 f"give the fit of the same tests at order {model.n_pairs + 1}"
             )
+    band_hz = reduction_band(args)
     out = check_output_file(args.output)
     plot_dir = None if args.plot is None else check_output_dir(args.plot)
     check_static_compliance(model, car, str(args.model))
     if order < 1:
-        check_order(model, car, order, wheel, str(args.model))
+        check_order(model, car, order, wheel, str(args.model), band_hz)
 
     from gqcar.build import Sampling, build
     from gqcar.io.atomic import atomic_write_text
@@ -215,6 +263,7 @@ def run(args) -> int:
             wheel=wheel,
             method=method,
             proper=args.proper,
+            band_hz=band_hz,
             covariance=covariance,
             sampling=None if sampling is None else Sampling(*sampling),
             compare_with=other,
@@ -223,7 +272,7 @@ def run(args) -> int:
     except InputError:
         raise
     except ValueError as e:  # the data cannot carry this chain / reduction
-        check_order(model, car, order, wheel, str(args.model))  # the order's limit, if that
+        check_order(model, car, order, wheel, str(args.model), band_hz)  # the limit, if that
         raise InputError(f"{args.model}: {' '.join(str(e).split())}") from None
     doc = result.to_result_json()
     doc["inputs"] = {"model": str(args.model), "car": str(args.car)}

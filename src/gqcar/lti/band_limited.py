@@ -42,10 +42,12 @@ from gqcar.lti.statespace import StateSpace
 
 __all__ = [
     "DEFAULT_BAND_HZ",
+    "BandOrderError",
     "BandReduction",
     "OrderRecommendation",
     "band_errors",
     "band_gramians",
+    "band_order_limit",
     "band_reduce",
     "recommend_order",
 ]
@@ -57,14 +59,30 @@ BAND_TOLERANCE = 0.05
 """Default largest band error of :func:`recommend_order`, relative to the peak |G| in the band."""
 
 
+class BandOrderError(ValueError):
+    """The order keeps every state the band gramians see: nothing to reduce in the band
+    (:func:`gqcar.lti.reduction.balred` then falls back to the plain reduction)."""
+
+
 def _s_matrix(A: np.ndarray, w: float) -> np.ndarray:
-    """``S(w) = (j/2pi) log[(A + jwI)(A - jwI)^-1]``, real for real A (imaginary part dropped)."""
+    """``S(w) = (j/2pi) log[(A + jwI)(A - jwI)^-1]``, real for real A (imaginary part dropped).
+
+    The factors commute with A, so for a diagonalisable ``A = V diag(l) V^-1`` the
+    principal logarithm is ``V diag(log((l + jw)/(l - jw))) V^-1`` (a scalar log per pole:
+    exact, and ten times cheaper than :func:`scipy.linalg.logm`); when V is
+    ill-conditioned (cond > 1e8: nearly defective A) ``logm`` is used instead.
+    """
     n = A.shape[0]
     if w == 0.0:
         return np.zeros((n, n))
-    eye = np.eye(n)
-    X = np.linalg.solve(A - 1j * w * eye, A + 1j * w * eye)  # the factors commute
-    L = scipy.linalg.logm(X)
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) < 1e8:
+        d = np.log((lam + 1j * w) / (lam - 1j * w))
+        L = np.linalg.solve(V.T, (V * d[None, :]).T).T  # V diag(d) V^-1
+    else:
+        eye = np.eye(n)
+        X = np.linalg.solve(A - 1j * w * eye, A + 1j * w * eye)
+        L = scipy.linalg.logm(X)
     return np.real(1j / (2 * math.pi) * L)
 
 
@@ -143,12 +161,38 @@ def band_errors(
     return e, e / float(np.max(np.abs(gb))), float(np.max(np.abs(gw - rw)))
 
 
+def _stable_minimal(sys: StateSpace, tol: float) -> StateSpace:
+    """:func:`minimal_realisation` of a stable ``sys``; should round-off leave a truncated
+    pole on the wrong side (the states of tiny Hankel values of a stiff chain are
+    ill-determined), the tolerance is raised tenfold, up to 1e-7 (error at most
+    ``2 n tol sigma_1``)."""
+    m = minimal_realisation(sys, tol=tol)
+    while not m.is_stable() and tol < 1e-7:
+        tol *= 10.0
+        m = minimal_realisation(sys, tol=tol)
+    return m
+
+
+def band_order_limit(
+    sys: StateSpace, band_hz: tuple[float, float] = DEFAULT_BAND_HZ, minimal_tol: float = 1e-10
+) -> int:
+    """The largest ``order`` :func:`band_reduce` accepts for ``sys``: the states of its minimal
+    realisation with a nonzero frequency-limited Hankel singular value."""
+    m = _stable_minimal(sys, minimal_tol)
+    if m.n_states == 0:
+        return 0
+    Pb, Qb = band_gramians(m, band_hz)
+    s = scipy.linalg.svdvals(psd_factor(Qb).T @ psd_factor(Pb))
+    return int(np.sum(s > 1e-13 * s[0])) if s.size and s[0] > 0 else 0
+
+
 def band_reduce(
     sys: StateSpace,
     order: int,
     band_hz: tuple[float, float] = DEFAULT_BAND_HZ,
     method: str = "matchdc",
     minimal_tol: float = 1e-10,
+    measure: bool = True,
 ) -> BandReduction:
     """Frequency-limited balanced reduction of a stable SISO system to ``order`` states.
 
@@ -161,21 +205,25 @@ def band_reduce(
             truncation of the states with Hankel singular values below
             ``minimal_tol`` of the largest (error at most ``2 n minimal_tol sigma_1``),
             so that the full frequency-limited balancing transformation exists.
+        measure: measure the errors on dense grids (``band_error`` ...); False leaves
+            them NaN (the callers that check the result themselves, e.g. the build).
     """
     if method not in ("matchdc", "truncate"):
         raise ValueError(f"method must be 'matchdc' or 'truncate', got {method!r}")
     if not sys.is_siso:
         raise ValueError("band_reduce is defined for SISO systems (G_ii)")
-    m = minimal_realisation(sys, tol=minimal_tol)
+    m = _stable_minimal(sys, minimal_tol)
     n = m.n_states
-    if not 1 <= order <= n:
+    if order < 1:
         raise ValueError(f"order must be in [1, {n}] (the minimal order), got {order}")
+    if order > n:
+        raise BandOrderError(f"order must be in [1, {n}] (the minimal order), got {order}")
     Pb, Qb = band_gramians(m, band_hz)
     Lc, Lo = psd_factor(Pb), psd_factor(Qb)
     U, s, Vt = scipy.linalg.svd(Lo.T @ Lc, lapack_driver="gesvd")
     k = int(np.sum(s > 1e-13 * s[0]))  # states the band gramians see at all
     if order > k:
-        raise ValueError(
+        raise BandOrderError(
             f"order {order} exceeds the {k} states with a nonzero frequency-limited "
             "Hankel singular value"
         )
@@ -196,7 +244,7 @@ def band_reduce(
             C[:, :r] - C[:, r:] @ A21s,
             D - C[:, r:] @ B2s,
         )
-    be, rel, einf = band_errors(sys, red, band_hz)
+    be, rel, einf = band_errors(sys, red, band_hz) if measure else (math.nan,) * 3
     return BandReduction(
         reduced=red,
         order=int(order),

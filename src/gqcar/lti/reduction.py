@@ -325,8 +325,11 @@ class BalredResult:
         order, full_order: reduced and full state dimensions.
         method, proper: the choices made.
         error_bound: ``2 sum_{i>order} hsv_i``, a bound on ``||G - G_r||_inf``
-            for the model before ``proper`` handling.
+            for the model before ``proper`` handling; NaN for a frequency-limited
+            reduction (``band_hz``), which has no a priori bound.
         dc_gain_full, dc_gain_reduced: (p, m) steady-state gains.
+        band_hz: the band of a frequency-limited reduction (None: plain balanced).
+        band_hsv: its frequency-limited Hankel singular values (None: plain).
     """
 
     reduced: StateSpace
@@ -339,6 +342,8 @@ class BalredResult:
     error_bound: float
     dc_gain_full: np.ndarray
     dc_gain_reduced: np.ndarray
+    band_hz: tuple[float, float] | None = None
+    band_hsv: np.ndarray | None = None
 
     def tf(self) -> tuple[np.ndarray, np.ndarray]:
         """``(num, den)`` of the SISO reduced model, descending powers, den monic."""
@@ -350,6 +355,7 @@ def balred(
     order: int,
     method: Method = "matchdc",
     proper: Proper = "keep",
+    band_hz: tuple[float, float] | None = None,
 ) -> BalredResult:
     """Balanced reduction to ``order`` states, Matlab ``balred`` style (paper section 8).
 
@@ -367,14 +373,35 @@ def balred(
             output); ``"drop"`` it as the paper did in Appendix C (remove the
             s^n numerator term: DC gain unchanged, see :func:`drop_feedthrough`);
             ``"zero_d"`` set D = 0 (DC gain shifts by -D_red).
+        band_hz: balance the frequency-limited gramians over this band (Hz) instead
+            (:func:`gqcar.lti.band_limited.band_reduce`, SISO): the states go to what
+            matters in the band; ``method`` residualises or truncates as above.  No a
+            priori error bound (``error_bound`` is NaN): measure the error.  An order
+            that keeps every state the band gramians see falls back to the plain
+            reduction (``band_hz`` None in the result).
     """
     if method not in ("matchdc", "truncate"):
         raise ValueError(f"method must be 'matchdc' or 'truncate', got {method!r}")
-    P = balancing_projection(sys, order)  # once: it also carries the Hankel singular values
-    if method == "matchdc":
-        red = singular_perturbation(sys, order, P)
-    else:
-        red = balanced_truncation(sys, order, P)
+    band_hsv = None
+    if band_hz is not None:
+        from gqcar.lti.band_limited import BandOrderError, band_reduce  # builds on this module
+
+        try:
+            b = band_reduce(sys, order, band_hz, method, measure=False)
+        except BandOrderError:  # the order keeps all the band sees: the plain one is exact
+            band_hz = None
+        else:
+            hsv = hankel_singular_values(sys)
+            red, band_hsv, bound = b.reduced, b.hsv, float("nan")
+            band_hz = b.band_hz
+    if band_hz is None:
+        P = balancing_projection(sys, order)  # once: it also carries the Hankel singular values
+        if method == "matchdc":
+            red = singular_perturbation(sys, order, P)
+        else:
+            red = balanced_truncation(sys, order, P)
+        hsv = P.hsv
+        bound = float(2.0 * np.sum(hsv[order:]))
     D_red = red.D.copy()
     if proper == "keep":
         final = red
@@ -384,7 +411,6 @@ def balred(
         final = drop_feedthrough(red, "zero_d")
     else:
         raise ValueError(f"proper must be 'keep', 'drop' or 'zero_d', got {proper!r}")
-    hsv = P.hsv
     return BalredResult(
         reduced=final,
         hsv=hsv,
@@ -393,7 +419,9 @@ def balred(
         full_order=sys.n_states,
         method=method,
         proper=proper,
-        error_bound=float(2.0 * np.sum(hsv[order:])),
+        error_bound=bound,
         dc_gain_full=sys.dcgain(),
         dc_gain_reduced=final.dcgain() if final.n_states else final.D.copy(),
+        band_hz=band_hz,
+        band_hsv=band_hsv,
     )
