@@ -61,7 +61,8 @@ def test_bench_chain_routes_agree(tmp_path, fox_tests):
 @pytest.mark.timeout(900)
 def test_bench_warnings_quick(tmp_path):
     out = _run(tmp_path, "bench_warnings.py", "--quick")
-    assert "HANKEL_VALUE_DISCARDED" in out and "NO_HOP_PAIR" in out
+    for flag in ("REDUCTION_ERROR", "REDUCED_MODE_SHIFTED", "REDUCED_HOP_SHIFTED", "NO_HOP_PAIR"):
+        assert flag in out, flag
     assert not (tmp_path / "docs" / "warnings.md").exists()  # --quick writes no table
 
 

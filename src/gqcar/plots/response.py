@@ -192,7 +192,13 @@ def _orders_figure(result, orders, f_hz):
     for n in orders:
         if n >= hsv.size or hsv[n - 1] <= 1e-13 * hsv[0]:
             continue
-        red = balred(result.G_ii, n, method=result.reduction.method, proper=result.reduction.proper)
+        red = balred(
+            result.G_ii,
+            n,
+            method=result.reduction.method,
+            proper=result.reduction.proper,
+            band_hz=result.reduction.band_hz,
+        )
         ax.loglog(f, np.abs(red.reduced.frequency_response(s)[:, 0, 0]), lw=1.0, label=f"order {n}")
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel(f"|{_gname(result)}| (absolute, m/m)")
