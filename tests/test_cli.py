@@ -20,9 +20,11 @@ from gqcar.cli import COMMANDS, build_parser, main, plain
 from gqcar.io.car_toml import default_car_path
 
 ROOT = Path(__file__).resolve().parents[1]
-SUBCOMMANDS = [
-    name for name in (*COMMANDS, "ride") if name in build_parser()._subparsers._actions[-1].choices
-]
+SUBCOMMANDS = list(build_parser()._subparsers._actions[-1].choices)
+
+
+def test_every_command_is_registered_once():
+    assert sorted(SUBCOMMANDS) == sorted(set(COMMANDS)) and len(COMMANDS) == len(set(COMMANDS))
 
 
 def _err_line(capsys) -> str:
@@ -96,6 +98,33 @@ def test_usage_errors_one_line_exit_2(capsys, argv, expected):
     line = _err_line(capsys)
     assert line.startswith(expected), line
     assert line.endswith("--help)")
+
+
+MINIMAL_ARGV = {
+    "fit": ["x.csv", "-o", "m.json"],
+    "simulate": ["-o", "sim"],
+    "build": ["m.json", "car.toml", "-o", "r.json"],
+    "demo": ["-o", "out"],
+    "study": ["m.json", "car.toml", "--vary", "a=1", "-o", "out"],
+    "tables": [],
+    "ride": ["m.json", "car.toml", "--road", "C", "--speed", "20", "-o", "out"],
+    "plan": ["-o", "plan.json"],
+}
+
+
+def test_minimal_argv_covers_every_subcommand():
+    assert sorted(MINIMAL_ARGV) == sorted(SUBCOMMANDS)
+
+
+@pytest.mark.parametrize("name", sorted(MINIMAL_ARGV))
+def test_unknown_option_one_line_exit_2_nothing_written(capsys, monkeypatch, tmp_path, name):
+    """A misspelt option is refused before any work: one line naming it, exit 2, no file."""
+    monkeypatch.chdir(tmp_path)
+    assert main([name, *MINIMAL_ARGV[name], "--bogus-opt"]) == 2
+    line = _err_line(capsys)
+    assert line.startswith("gqcar") and "error: unrecognized arguments: --bogus-opt" in line
+    assert line.endswith("--help)")
+    assert list(tmp_path.iterdir()) == []
 
 
 # --------------------------------------------------------------------------- exit statuses

@@ -135,3 +135,106 @@ def test_simulate_actuator_force(tmp_path, capsys):
     assert main(["simulate", "--sag", "-1", "-o", str(tmp_path / "x")]) == 2
     assert "--sag" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--dt", "0"], "--dt: must be > 0, got 0.0"),
+        (["--dt", "abc"], "argument --dt: invalid float value: 'abc' (see gqcar simulate --help)"),
+        (["--duration", "0"], "--duration: must be > 0, got 0.0"),
+        (
+            ["--dt", "2", "--duration", "1"],
+            "--duration 1.0 at --dt 2.0 gives fewer than 10 samples",
+        ),
+        (["--force", "0"], "--force: must be non-zero, got 0.0"),
+        (["--noise", "-1"], "--noise: must be >= 0, got -1.0"),
+        (["--noise", "nan"], "--noise: must be >= 0, got nan"),
+        (["--force-noise", "-1"], "--force-noise: must be >= 0, got -1.0"),
+        (["--rise-time", "-1"], "--rise-time: must be >= 0, got -1.0"),
+        (["--pretrigger", "-1"], "--pretrigger: must be >= 0, got -1.0"),
+        (["--corners", "FX"], "--corners: unknown corner 'FX'; expected FL, FR, RL, RR"),
+        (["--corners", "FL,FL"], "--corners: a corner is given twice: 'FL,FL'"),
+        (["--vehicle", "nope"], "--vehicle: unknown vehicle 'nope'; known: fox, fox-soft-frame"),
+        (["--seed", "abc"], "argument --seed: invalid int value: 'abc'"),
+    ],
+)
+def test_simulate_bad_options_one_line_exit_2_no_output(tmp_path, capsys, argv, message):
+    """Every option is checked before anything is simulated or written (one line, exit 2)."""
+    out = tmp_path / "sim"
+    assert main(["simulate", *argv, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and "usage:" not in err
+    assert err.startswith(f"gqcar simulate: error: {message}"), err
+    assert list(tmp_path.iterdir()) == []
+
+
+# README "Body modes identified from the step tests", the paper's j = 3 without
+# constraints: relative error in % of (sigma, omega) per body mode at T = 0.02 s
+DOC_MODES_J3_FREE = {"roll": (0.09, 0.07), "heave": (0.65, 0.01), "pitch": (0.04, 0.01)}
+
+
+def test_fit_of_tests_with_different_time_steps(tmp_path, capsys):
+    """Front tests at T = 0.02 s, rear ones at 0.01 s: one shared-pole fit over two grids.
+
+    The reference vehicle's body modes are the expected values; a record sampled twice as
+    finely only adds information, so each mode is held to twice the README's error of the
+    all-0.02 s fit (measured: 0.011/0.039 %, 0.45/0.002 %, 0.008/0.005 %).
+    """
+    coarse, fine = tmp_path / "coarse", tmp_path / "fine"
+    assert main(["simulate", "-o", str(coarse)]) == 0
+    assert main(["simulate", "--dt", "0.01", "-o", str(fine)]) == 0
+    files = [coarse / "step_FL.csv", coarse / "step_FR.csv"]
+    files += [fine / "step_RL.csv", fine / "step_RR.csv"]
+    out = tmp_path / "MODEL.json"
+    capsys.readouterr()
+    assert main(["fit", *map(str, files), "--pairs", "3", "--no-constraints", "-o", str(out)]) == 0
+    assert "T = 0.01 s x 151; T = 0.02 s x 76" in capsys.readouterr().out
+    d = json.loads(out.read_text())
+    dt = [d["tests"][c]["dt_s"] for c in ("FL", "FR", "RL", "RR")]
+    np.testing.assert_allclose(dt, [0.02, 0.02, 0.01, 0.01], rtol=1e-12)  # times as printed
+    assert [d["tests"][c]["n_samples"] for c in ("FL", "RL")] == [76, 151]
+    sigma, omega = np.array(d["sigma"]), np.array(d["omega"])
+    modes = {
+        m.kind: m
+        for m in fox_like().modes(max_frequency_hz=5.0)
+        if m.kind in ("roll", "heave", "pitch")
+    }
+    assert sorted(modes) == ["heave", "pitch", "roll"]
+    for kind, m in modes.items():
+        k = int(np.argmin(np.abs(omega - m.omega_rad_s)))
+        tol_s, tol_w = (2e-2 * x for x in DOC_MODES_J3_FREE[kind])
+        assert sigma[k] == pytest.approx(m.sigma_per_s, rel=tol_s), kind
+        assert omega[k] == pytest.approx(m.omega_rad_s, rel=tol_w), kind
+
+
+@pytest.mark.parametrize(
+    ("output", "plot", "message"),
+    [
+        ("dir", None, "{o}: is a directory, expected the MODEL.json file to write"),
+        ("missing/m.json", None, "{o}: directory {t}/missing does not exist"),
+        ("m.json", "missing/fit.png", "{p}: directory {t}/missing does not exist"),
+    ],
+)
+def test_output_paths_refused_before_the_fit(tmp_path, capsys, output, plot, message):
+    """-o that is a folder or has no parent, --plot into a missing folder: exit 2, one line."""
+    (tmp_path / "dir").mkdir()
+    o, p = tmp_path / output, None if plot is None else tmp_path / plot
+    argv = ["fit", *FOX, "-o", str(o), *([] if p is None else ["--plot", str(p)])]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err == f"gqcar fit: error: {message.format(o=o, p=p, t=tmp_path)}\n"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["dir"]
+
+
+def test_plot_onto_a_folder_exit_2_and_no_model(tmp_path, capsys):
+    """--plot naming an existing folder: refused by name, and no MODEL.json is left behind."""
+    (tmp_path / "figs").mkdir()
+    out = tmp_path / "m.json"
+    argv = ["fit", *FOX, "--pairs", "1", "-o", str(out), "--plot", str(tmp_path / "figs")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    want = f"{tmp_path / 'figs'}: is a directory; give the name of the file to write"
+    assert err == f"gqcar fit: error: {want}\n"
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["figs"]
+    assert list((tmp_path / "figs").iterdir()) == []

@@ -544,6 +544,6 @@ def test_formats_md_error_example_is_the_real_message(tmp_path):
             "stiffness_N_per_mm = { front = 25000.0, rear = 30000.0 }",
         ),
     )
-    with pytest.raises(ImplausibleInputError) as err:
+    with pytest.raises(ImplausibleInputError, match=r"test\.stiffness_N_per_mm\.front: the") as err:
         read_car(path)
     assert str(err.value) == shown.replace("car.toml", str(path), 1)

@@ -1,8 +1,10 @@
 """Assertions that close the gaps found by ``benchmarks/mutation_check.py``.
 
 Each test here kills mutants that survived the module's own test file (the
-report of the mutation check lists them); expected values are derived by hand
-in the docstrings, not taken from the code under test.
+report of the mutation check lists them), or reaches an outcome no other test
+reaches (the order search that finds no admissible order); expected values are
+derived by hand in the docstrings, not taken from the code under test.  The
+gaps of ``expfit/projection.py`` are closed in ``test_expfit_projection.py``.
 """
 
 from __future__ import annotations
@@ -163,3 +165,61 @@ def test_the_former_five_tuple_body_is_accepted():
     want = suspension_swap(body, car.test, car.suspension).frequency_response(s)
     got = suspension_swap(five, car.test, car.suspension).frequency_response(s)
     np.testing.assert_allclose(got, want, rtol=1e-12, atol=0)
+
+
+# ------------------------------------------------------------------ expfit: outcomes of 'auto'
+
+
+def test_auto_order_with_no_admissible_order_says_so():
+    """A one-sample spike in noise has no mode: every order is refused, order 1 is returned.
+
+    The data hold no oscillation (a unit spike at t = 0, then noise of 1e-3), so no stable
+    pair with 0 < omega < pi/T exists for the Appendix B estimate, and any pair that fits
+    the spike decays within a sample (DECAY_UNRESOLVED): the search stops, the order-1 fit
+    is returned, marked inadmissible, and the first warning says why.
+    """
+    import expfit
+
+    t = np.arange(100) * 0.01
+    Y = 1e-3 * np.random.default_rng(0).normal(size=(3, 100))
+    Y[:, 0] += 1.0
+    f = expfit.fit(t, Y, "auto", max_pairs=3)
+    assert f.n_pairs == 1 and not f.admissible
+    assert f.warnings[0] == "no order was admissible; the order-1 fit is returned"
+    assert not any(r["admissible"] for r in f.order_selection)
+    assert [r["chosen"] for r in f.order_selection].count(True) == 1
+    assert f.order_selection[0]["chosen"] and f.order_selection[0]["verdict"].startswith("rejected")
+    assert "admissible orders []" in f.info["order_selection"]
+
+
+# ------------------------------------------------------------ benchmarks/mutation_check.py
+
+
+def test_mutation_check_sites_follow_its_documented_operators(tmp_path, capsys, monkeypatch):
+    """On ``return x * 2.0 + 1`` the operators listed in its docstring give exactly five sites.
+
+    return -> None; Add -> Sub; Mult -> Div; 2.0 -> 4.0 (floats doubled); 1 -> 2 (ints + 1).
+    The docstring and ``x`` (a name) are not mutated; ``--list`` runs nothing.
+    """
+    import ast
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "mutation_check.py"
+    spec = importlib.util.spec_from_file_location("_mutation_check", path)
+    mc = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "_mutation_check", mc)  # its dataclass looks itself up
+    spec.loader.exec_module(mc)
+
+    source = '"""Doc."""\n\n\ndef f(x):\n    """Doc."""\n    return x * 2.0 + 1\n'
+    (tmp_path / "m.py").write_text(source)
+    assert mc.main(["m.py", "none.py", "--tree", str(tmp_path), "--list"]) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[0] == "m.py: 5 mutation sites, running 5"
+    tree = ast.parse((tmp_path / "m.py").read_text())
+    bodies = sorted(ast.unparse(mc._apply(tree, i)).splitlines()[-1].strip() for i in range(5))
+    assert bodies == sorted(
+        ["return None", "return x * 2.0 - 1", "return x / 2.0 + 1", "return x * 4.0 + 1",
+         "return x * 2.0 + 2"]
+    )  # fmt: skip
