@@ -83,3 +83,53 @@ def test_exact_hop_of_decoupled_body(wheel):
         )
         assert r.notes == ()
         assert math.isnan(r.reference_hz)
+
+
+def test_full_order_column_from_a_study_of_the_same_masses(monkeypatch):
+    """With ``study=`` (the demo's Figure 15 study) the full-order column is read, not rerun.
+
+    Its values are checked against a second method, :func:`gqcar.hop.full_order_wheel_hop_mode`
+    (numpy eig of the chain's state matrix per car, not the study's batched kernel): round-off
+    only, as in the decoupled case above (1e-9).
+    """
+    import gqcar.wheelhop as wh
+    from gqcar.hop import full_order_wheel_hop_mode
+    from gqcar.study import run_study
+
+    car = paper_baseline()
+    model = qc.decoupled_body_model(car, 137.0)
+    study = run_study(model, car, [("unsprung.mass_kg.front", ("75%", "125%"))], reduce=False)
+
+    def no_second_study(*args, **kwargs):
+        raise AssertionError("wheel_hop_table ran a study although it was given one")
+
+    monkeypatch.setattr(wh, "run_study", no_second_study)
+    rows = wh.wheel_hop_table(model, car, "FL", study=study)
+    for r in rows:
+        second = full_order_wheel_hop_mode(model, r.car, "FL").frequency_hz
+        assert r.full_order_hz == pytest.approx(second, rel=1e-9)
+    # a study at another wheel holds none of these hops: the table must not take them
+    other = run_study(model, car, [("unsprung.mass_kg.front", ("75%", "125%"))], wheel="RR")
+    with pytest.raises(AssertionError, match="ran a study"):
+        wh.wheel_hop_table(model, car, "FL", study=other)
+
+
+def test_reference_hop_is_the_classified_modes_pick():
+    """The reference vehicle's exact hop (one eigen-decomposition, kept per car) against the
+    named full-car modes and :func:`gqcar.reference.modes.wheel_hop_mode_of` (the same
+    definition, computed through the classification): the same pole, to round-off."""
+    import scipy.linalg as sla
+
+    from gqcar.io.car_toml import apply_override
+    from gqcar.reference.modes import wheel_hop_mode_of
+
+    ref = fox_like()
+    for mass in (33.75, 56.25):
+        c = apply_override(paper_baseline(), "unsprung.mass_kg.front", mass)
+        mu = c.unsprung.mass_kg.per_corner()
+        Mf = sla.block_diag(ref.M, np.diag(mu))  # the full car: frame, then the 4 wheels
+        modes = ref.full_car_modes(c)
+        for k, corner in enumerate(("FL", "FR", "RL", "RR")):
+            want = wheel_hop_mode_of(modes, Mf, mu, k).frequency_hz
+            assert ref.wheel_hop_hz(c, corner) == pytest.approx(want, rel=1e-12)
+            assert ref.wheel_hop_hz(c, corner) == ref.wheel_hop_hz(c, corner)  # kept per car

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import lru_cache
 
 import jax
 import jax.numpy as jnp
@@ -73,9 +74,17 @@ class Structure:
         return self.n_basis - self.n_constraints
 
     def null_space(self) -> np.ndarray:
-        """Orthonormal basis N (p, p') of the constrained coefficients (a constant)."""
-        C = constraint_matrix(self.n_pairs, self.static_term, self.zero_velocity)
-        return null_space_basis(C, self.n_basis)
+        """Orthonormal basis N (p, p') of the constrained coefficients (a constant, read-only)."""
+        return _null_space(self.n_pairs, self.static_term, self.zero_velocity)
+
+
+@lru_cache(maxsize=64)
+def _null_space(n_pairs: int, static_term: bool, zero_velocity: bool) -> np.ndarray:
+    # one SVD per constraint choice and order, not one per fit: the basis is a constant
+    C = constraint_matrix(n_pairs, static_term, zero_velocity)
+    N = null_space_basis(C, n_basis(n_pairs, static_term))
+    N.flags.writeable = False  # shared by every problem of this structure
+    return N
 
 
 @jax.tree_util.register_pytree_node_class
@@ -168,6 +177,8 @@ class Problem:
 
 
 def _group_means(y: np.ndarray, group: np.ndarray, n_groups: int) -> np.ndarray:
+    if n_groups == y.shape[0] and np.array_equal(group, np.arange(n_groups)):
+        return y.copy()  # no ties: each channel is its own group (its mean, exactly)
     sums = np.zeros((n_groups, y.shape[1]))
     np.add.at(sums, group, y)
     return sums / np.bincount(group, minlength=n_groups)[:, None]
@@ -191,7 +202,8 @@ def build_problem(
     is its own group.  ``inputs``: None (ideal unit step on every block) or one
     validated (n_b,) input per block.
     """
-    n_max = max(t.size for t, _ in blocks)
+    sizes = [t.size for t, _ in blocks]
+    n_max = max(sizes)
     dts = [float((t[-1] - t[0]) / (t.size - 1)) for t, _ in blocks]
     dt_min = min(float(np.min(np.diff(t))) for t, _ in blocks)
     omega_max = float(np.pi / max(dts))
@@ -207,57 +219,42 @@ def build_problem(
             u_scale = float(np.sqrt(np.mean(u_all**2)))
             if not np.isfinite(u_scale) or u_scale == 0.0:
                 raise ValueError("all inputs are zero: nothing drives the model")
-    tau = np.zeros((n_blocks, n_max))
-    uu = np.ones((n_blocks, n_max))
-    mask = np.zeros((n_blocks, n_max))
-    ys, block_of = [], []
-    for b, (t, Y) in enumerate(blocks):
-        tau[b, : t.size] = t * omega_max
-        # Padding times repeat the last time: zero steps keep the response constant there.
-        tau[b, t.size :] = tau[b, t.size - 1] if t.size else 0.0
-        if not ideal:
-            ub = np.asarray(inputs[b], float) / u_scale
-            uu[b, : t.size] = ub
-            uu[b, t.size :] = ub[-1]
-        mask[b, : t.size] = 1.0
-        Yp = np.zeros((Y.shape[0], n_max))
-        Yp[:, : t.size] = Y
-        ys.append(Yp)
-        block_of += [b] * Y.shape[0]
-    y = np.concatenate(ys, axis=0)
+    rows = [Y.shape[0] for _, Y in blocks]
+    block_of = np.repeat(np.arange(n_blocks), rows)
+    if n_blocks == 1 and sizes[0] == n_max:  # one grid: nothing to pad
+        t, Y = blocks[0]
+        tau = (t * omega_max)[None, :]
+        mask = np.ones((1, n_max))
+        uu = np.ones((1, n_max)) if ideal else (np.asarray(inputs[0], float) / u_scale)[None, :]
+        y = np.array(Y, dtype=float)
+    else:
+        tau = np.zeros((n_blocks, n_max))
+        uu = np.ones((n_blocks, n_max))
+        mask = np.zeros((n_blocks, n_max))
+        y = np.zeros((len(block_of), n_max))
+        row = 0
+        for b, (t, Y) in enumerate(blocks):
+            tau[b, : t.size] = t * omega_max
+            # Padding times repeat the last time: zero steps keep the response constant there.
+            tau[b, t.size :] = tau[b, t.size - 1] if t.size else 0.0
+            if not ideal:
+                ub = np.asarray(inputs[b], float) / u_scale
+                uu[b, : t.size] = ub
+                uu[b, t.size :] = ub[-1]
+            mask[b, : t.size] = 1.0
+            y[row : row + rows[b], : t.size] = Y
+            row += rows[b]
     m = y.shape[0]
     if y_scale is None:
-        real = mask[np.asarray(block_of)] > 0
-        y_scale = float(np.sqrt(np.mean(y[real] ** 2)))
+        # the real samples in reading order (also without padding: the same summation
+        # order as always, so that a scale, and every fit, stays bit for bit)
+        y_scale = float(np.sqrt(np.mean(y[mask[block_of] > 0] ** 2)))
         if not np.isfinite(y_scale) or y_scale == 0.0:
             raise ValueError("all data are zero: nothing to fit")
-    y = y / y_scale
+    y /= y_scale
 
-    group = -np.ones(m, dtype=int)
-    members: list[list[int]] = []
-    for g in tie_groups:
-        g = [int(c) for c in g]
-        for c in g:
-            if not 0 <= c < m:
-                raise ValueError(f"tie group {g} names channel {c}, but there are {m} channels")
-            if group[c] >= 0:
-                raise ValueError(f"channel {c} is in two tie groups")
-            group[c] = len(members)
-        members.append(g)
-    for c in range(m):
-        if group[c] < 0:
-            group[c] = len(members)
-            members.append([c])
-    n_groups = len(members)
-    group_size = max(len(g) for g in members)
-    member_arr = np.zeros((n_groups, group_size), dtype=int)
-    member_mask = np.zeros((n_groups, group_size))
-    slot = np.zeros(m, dtype=int)
-    for u, g in enumerate(members):
-        member_arr[u, : len(g)] = g
-        member_mask[u, : len(g)] = 1.0
-        for s, c in enumerate(g):
-            slot[c] = s
+    group, member_arr, member_mask, slot = _groups(tie_groups, m)
+    n_groups, group_size = member_arr.shape
 
     structure = Structure(
         n_pairs=int(n_pairs),
@@ -276,7 +273,7 @@ def build_problem(
         "N": structure.null_space(),
         "mask": mask,
         "y": y,
-        "block": np.asarray(block_of, dtype=int),
+        "block": block_of,
         "group": group,
         "members": member_arr,
         "member_mask": member_mask,
@@ -284,5 +281,51 @@ def build_problem(
     }
     if structure.single_grid:
         data["group_mean"] = _group_means(y, group, n_groups)
-        data["group_weight"] = np.sqrt(np.bincount(group, minlength=n_groups).astype(float))
+        data["group_weight"] = np.sqrt(member_mask.sum(axis=1))
     return Problem(data, structure, omega_max, float(y_scale), float(u_scale), sigma_max)
+
+
+def _groups(
+    tie_groups: Sequence[Sequence[int]], m: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(group (m,), members (U, G), member_mask (U, G), slot (m,))`` of the channels.
+
+    The tie groups first, in order; then every other channel as its own group, in
+    channel order.  Checked as arrays: the first entry that is out of range or seen
+    before (in reading order) is the one reported.
+    """
+    if not tie_groups:  # every channel its own group
+        one = np.arange(m)
+        return one, one[:, None].copy(), np.ones((m, 1)), np.zeros(m, dtype=int)
+    tied = [[int(c) for c in g] for g in tie_groups]
+    lengths = np.array([len(g) for g in tied], dtype=int)
+    flat = np.array([c for g in tied for c in g], dtype=int)
+    if flat.size:
+        gid = np.repeat(np.arange(len(tied)), lengths)
+        bad = np.flatnonzero((flat < 0) | (flat >= m))
+        _, first = np.unique(flat, return_index=True)
+        repeat = np.setdiff1d(np.arange(flat.size), first, assume_unique=True)
+        where = min(bad[0] if bad.size else flat.size, repeat[0] if repeat.size else flat.size)
+        if where < flat.size:
+            g, c = tied[gid[where]], int(flat[where])
+            if not 0 <= c < m:
+                raise ValueError(f"tie group {g} names channel {c}, but there are {m} channels")
+            raise ValueError(f"channel {c} is in two tie groups")
+    free = np.ones(m, dtype=bool)
+    free[flat] = False
+    singles = np.flatnonzero(free)
+    n_groups = len(tied) + singles.size
+    group_size = int(lengths.max()) if lengths.size and lengths.max() > 1 else 1
+    sizes = np.concatenate([lengths, np.ones(singles.size, dtype=int)])
+    channels = np.concatenate([flat, singles])
+    owner = np.repeat(np.arange(n_groups), sizes)
+    pos = np.arange(channels.size) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    group = np.empty(m, dtype=int)
+    group[channels] = owner
+    slot = np.empty(m, dtype=int)
+    slot[channels] = pos
+    member_arr = np.zeros((n_groups, group_size), dtype=int)
+    member_arr[owner, pos] = channels
+    member_mask = np.zeros((n_groups, group_size))
+    member_mask[owner, pos] = 1.0
+    return group, member_arr, member_mask, slot

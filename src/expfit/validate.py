@@ -57,10 +57,13 @@ def validate_block(
         raise ValueError(f"{label}need at least 3 samples, got {n}")
     if y.shape[0] < 1:
         raise ValueError(f"{label}Y has no channels (shape {y.shape})")
-    if not np.all(np.isfinite(t)):
+    if not np.isfinite(t).all():
         (i,), what = _first_nonfinite(t)
         raise ValueError(f"{label}t[{i}] is {what}: times must be finite")
-    if not np.all(np.isfinite(y)):
+    # one pass each for the channels' extremes: a NaN or inf anywhere shows in them, and
+    # they give the range and the largest value of the constant-channel check below
+    y_max, y_min = y.max(axis=1), y.min(axis=1)
+    if not (np.isfinite(y_max).all() and np.isfinite(y_min).all()):
         (c, i), what = _first_nonfinite(y)
         raise ValueError(f"{label}Y[{c}, {i}] is {what}: data must be finite")
     dt = np.diff(t)
@@ -81,8 +84,8 @@ def validate_block(
                 f"differs from the mean step T = {step!r} by more than {UNIFORM_RTOL:g} * T; "
                 + (uniform_hint or "resample first")
             )
-    scale = np.max(np.abs(y), axis=1)
-    const = np.ptp(y, axis=1) <= CONSTANT_RTOL * scale
+    scale = np.maximum(np.abs(y_max), np.abs(y_min))  # = max |y| per channel, exactly
+    const = y_max - y_min <= CONSTANT_RTOL * scale
     if np.any(const):
         c = int(np.flatnonzero(const)[0])
         kind = " (all zero)" if scale[c] == 0 else f" (every sample equals {float(y[c, 0])!r})"

@@ -80,13 +80,14 @@ Without ``road`` nothing of this is computed and the car needs no geometry.
 
 from __future__ import annotations
 
+import csv
+import io
 import itertools
 import math
 import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
@@ -104,9 +105,8 @@ from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar
-
-if TYPE_CHECKING:
-    from gqcar.ride.metrics import RideResult, RoadSpec
+from gqcar.ride.metrics import RideResult, RoadSpec
+from gqcar.ride.study import RIDE_COLUMN_METRICS, ride_columns, ride_variants
 
 __all__ = [
     "CHUNK",
@@ -472,8 +472,6 @@ class StudyResult:
         """The ride columns (name -> (N,) values; module docstring); ``{}`` without a road."""
         if self.ride is None:
             return {}
-        from gqcar.ride.study import ride_columns
-
         cols = {
             f"static_tyre_load_N.{c}": self.ride.static_tyre_load_N[:, i]
             for i, c in enumerate(CORNERS)
@@ -518,9 +516,6 @@ class StudyResult:
 
     def to_csv(self) -> str:
         """The per-variant table as CSV text (header = :meth:`columns`; NaN written empty)."""
-        import csv
-        import io
-
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         cols = self.columns()
@@ -593,8 +588,6 @@ class StudyResult:
         """``study.json``'s ``"ride"``: road, speeds, geometry, grid, units; None without a road."""
         if self.ride is None:
             return None
-        from gqcar.ride.study import RIDE_COLUMN_METRICS
-
         r = self.ride
         return {
             "speeds_mps": r.speeds_mps.tolist(),
@@ -783,8 +776,6 @@ def run_study(
         )
     ride = None
     if road is not None:
-        from gqcar.ride.study import ride_variants
-
         t3 = time.perf_counter()
         ride = ride_variants(
             model,

@@ -7,7 +7,9 @@ For the unsprung mass of one axle at 75, 100 and 125 % of the baseline, side by 
 * ``reduced_hz`` -- the wheel-hop pole of the reduced model G_red of G_ii
   (:func:`gqcar.build.build`: balred 'MatchDC', the pole pair nearest eq. (27));
 * ``full_order_hz`` -- the wheel-hop pole of the full-order G (the pole with the
-  largest unsprung participation at the wheel, :mod:`gqcar.study`);
+  largest unsprung participation at the wheel, :mod:`gqcar.study`), taken from a study
+  the caller has run already when it holds that car (``study=``, e.g. the Figure 15
+  study of ``gqcar demo``), else from a study of the table's masses;
 * ``reference_hz`` -- the reference vehicle's exact wheel-hop frequency
   (:meth:`gqcar.reference.ReferenceVehicle.wheel_hop_hz`), when a reference is given;
 * ``paper_*`` -- the paper's Table 4 (its Adams car, not our reference vehicle),
@@ -29,7 +31,7 @@ from gqcar.io.car_toml import apply_override, get_value
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar
-from gqcar.study import run_study
+from gqcar.study import StudyResult, run_study
 
 SCALES = (0.75, 1.0, 1.25)
 """Table 4: 75, 100 and 125 % of the baseline unsprung mass."""
@@ -69,6 +71,8 @@ def wheel_hop_table(
     scales: Sequence[float] = SCALES,
     reference=None,
     order: int = 6,
+    *,
+    study: StudyResult | None = None,
 ) -> list[WheelHopRow]:
     """Table 4 for ``wheel``: the unsprung mass of its axle scaled by each of ``scales``.
 
@@ -81,22 +85,31 @@ def wheel_hop_table(
         reference: a :class:`gqcar.reference.ReferenceVehicle` for the exact column
             (e.g. :func:`gqcar.reference.fox_like`), or None.
         order: reduced-model order (the paper: 6).
+        study: a :func:`gqcar.study.run_study` result of the same ``model`` at ``wheel``
+            (e.g. the unsprung-mass study of Figure 15): its full-order hop is used for
+            every car of the table it holds, so no second study runs for them.
     """
     key = f"unsprung.mass_kg.{FRONT_REAR[corner_index(wheel)]}"
     base = get_value(car, key)
     values = [base * s for s in scales]
-    study = run_study(
-        model,
-        car,
-        [(key, values)],
-        order=order,
-        wheel=wheel,
-        reduce=False,
-        t_s=np.array([0.0, 1e-3]),
-    )
+    cars = [apply_override(car, key, m) for m in values]
+    full_order = [_hop_in_study(study, wheel, c) for c in cars]
+    missing = [k for k, hz in enumerate(full_order) if hz is None]
+    if missing:
+        # only the hop is read: a two-point time grid and no reductions
+        extra = run_study(
+            model,
+            car,
+            [(key, [values[k] for k in missing])],
+            order=order,
+            wheel=wheel,
+            reduce=False,
+            t_s=np.array([0.0, 1e-3]),
+        )
+        for v, k in enumerate(missing):
+            full_order[k] = float(extra.wheel_hop_hz[v + 1])
     rows = []
-    for k, (s, m) in enumerate(zip(scales, values, strict=True)):
-        c = apply_override(car, key, m)
+    for s, m, c, hop_full in zip(scales, values, cars, full_order, strict=True):
         res = build(model, c, order=order, wheel=wheel)
         ref = reference.wheel_hop_hz(c, wheel) if reference is not None else float("nan")
         paper = PAPER_TABLE_4.get(round(float(s), 6), (float("nan"), float("nan")))
@@ -106,7 +119,7 @@ def wheel_hop_table(
                 unsprung_mass_kg=float(m),
                 eq27_hz=QuarterCar.from_car(c, wheel).wheel_hop_eq27_hz(),
                 reduced_hz=float(res.wheel_hop_hz),
-                full_order_hz=float(study.wheel_hop_hz[k + 1]),
+                full_order_hz=float(hop_full),
                 reference_hz=float(ref),
                 paper_eq27_hz=paper[0],
                 paper_reduced_hz=paper[1],
@@ -116,6 +129,22 @@ def wheel_hop_table(
             )
         )
     return rows
+
+
+_SAME_CAR_RTOL = 1e-12
+"""Two cars are one when their SI corner parameters agree to this (a percentage applied as
+``x * 75 / 100`` or as ``x * 0.75`` differs in the last bit)."""
+
+
+def _hop_in_study(study: StudyResult | None, wheel: str, car: CarParameters) -> float | None:
+    """The full-order hop (Hz) of ``car`` at ``wheel`` from ``study``; None if it lacks it."""
+    if study is None or study.wheel != wheel:
+        return None
+    want = np.stack(car.corner_arrays())
+    for v, c in enumerate(study.cars):
+        if np.allclose(np.stack(c.corner_arrays()), want, rtol=_SAME_CAR_RTOL, atol=0.0):
+            return float(study.wheel_hop_hz[v])
+    return None
 
 
 def format_wheel_hop_table(rows: Sequence[WheelHopRow], wheel: str = "FL") -> str:

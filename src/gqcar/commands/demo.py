@@ -261,7 +261,10 @@ def run(args) -> int:
         "(10.1a: slightly changed)"
     )
     print("\nTable 4: unsprung mass (unsprung.mass_kg.front), eq. (27), G_red poles, exact")
-    print(format_wheel_hop_table(wheel_hop_table(rec.model, car, "FL", reference=ref), "FL"))
+    # Table 4's full-order column from the Figure 15 study (same model, wheel and masses)
+    hop_study = next(st for _, _, key, st, _ in studies if key == "unsprung.mass_kg.front")
+    table4 = wheel_hop_table(rec.model, car, "FL", reference=ref, study=hop_study)
+    print(format_wheel_hop_table(table4, "FL"))
 
     figures: list[str] = []
     if not args.no_plots:

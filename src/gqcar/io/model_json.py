@@ -132,6 +132,9 @@ def read_model_with_covariance(path: str | os.PathLike, doc: dict | None = None)
     model = _model_from_doc(name, doc)
     if doc.get("covariance") is None:
         return model, None
+    # Imported here, not above: this module is imported by every command's parser
+    # (`gqcar --help`, and the file checks run before JAX), and gqcar.uncertainty
+    # imports JAX.  The covariance layout is parsed where ModelCovariance lives.
     from gqcar.uncertainty import ModelCovariance
 
     try:
@@ -201,6 +204,7 @@ def _read_doc(path: str | os.PathLike) -> dict:
 
 
 def _model_from_doc(name: str, doc: dict):
+    # gqcar.modal imports JAX: only once the document's own checks have passed
     from gqcar.modal import ModalModel
 
     try:

@@ -41,6 +41,7 @@ __all__ = [
     "format_modes",
     "kinetic_energy_fractions",
     "label_wheel_hop",
+    "wheel_hop_frequencies_hz",
     "wheel_hop_mode_of",
 ]
 
@@ -120,6 +121,37 @@ def format_modes(modes: Sequence[VehicleMode], max_frequency_hz: float | None = 
     return "\n".join(lines)
 
 
+def _oscillatory_modes(
+    M: np.ndarray, C: np.ndarray, K: np.ndarray, max_frequency_hz: float | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(lam, V)``: the poles with ``Im lambda > 0`` sorted by ``|lambda|`` (at most
+    ``max_frequency_hz``) and their (n, m) displacement shapes over the DOFs (unscaled)."""
+    n = M.shape[0]
+    A, Phi, Om = modal_realisation(M, C, K)
+    lam, V = np.linalg.eig(A)
+    keep = lam.imag > 1e-9 * np.maximum(np.abs(lam), 1.0)
+    lam, V = lam[keep], V[:n, keep] / Om[:, None]
+    order = np.argsort(np.abs(lam), kind="stable")
+    if max_frequency_hz is not None:
+        order = order[np.abs(lam[order]) / (2 * np.pi) <= max_frequency_hz]
+    return lam[order], Phi @ V[:, order]
+
+
+def _energies(S: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """``Re(phi^H S phi)`` for every column ``phi`` of ``V`` (real ``S``).
+
+    ``Re((a - ib)^T S (a + ib)) = a^T S a + b^T S b``: two real products instead of
+    casting ``S`` to complex once per mode.
+    """
+    Vr, Vi = np.real(V), np.imag(V)
+    return np.sum(Vr * (S @ Vr), axis=0) + np.sum(Vi * (S @ Vi), axis=0)
+
+
+def _peak_entries(V: np.ndarray) -> np.ndarray:
+    """The entry of largest modulus of each column of ``V``."""
+    return V[np.argmax(np.abs(V), axis=0), np.arange(V.shape[1])]
+
+
 def classify_modes(
     M: np.ndarray,
     C: np.ndarray,
@@ -135,54 +167,63 @@ def classify_modes(
     suspension and tyres, is not frame); ``b_dofs`` the DOFs of B1..B4 (list);
     ``node_xy_m`` the frame nodes (the first ``3 * n_nodes`` DOFs).  Each shape is
     scaled so that its largest entry at B1..B4 is 1 (its largest vertical frame
-    motion where the B points stand still).
+    motion where the B points stand still).  All modes are scaled, measured and
+    named together (array operations over the modes).
     """
     b_dofs = list(b_dofs)
-    n = M.shape[0]
-    A, Phi, Om = modal_realisation(M, C, K)
-    lam, V = np.linalg.eig(A)
-    keep = lam.imag > 1e-9 * np.maximum(np.abs(lam), 1.0)
-    lam, V = lam[keep], Phi @ (V[:n, keep] / Om[:, None])
-    order = np.argsort(np.abs(lam))
-    Kfr = np.zeros((n, n))
-    Kfr[: K_frame.shape[0], : K_frame.shape[1]] = K_frame
-    xy = node_xy_m
-    n_frame = DOF_PER_NODE * xy.shape[0]
+    lam, V = _oscillatory_modes(M, C, K, max_frequency_hz)
+    if lam.size == 0:
+        return []
+    n_frame = DOF_PER_NODE * node_xy_m.shape[0]
     w_idx = np.arange(0, n_frame, DOF_PER_NODE)
-    mirror = mirror_index(xy)
-    modes: list[VehicleMode] = []
-    for j in order:
-        lj = complex(lam[j])
-        f = abs(lj) / (2 * np.pi)
-        if max_frequency_hz is not None and f > max_frequency_hz:
-            continue
-        phi = V[:, j]
-        b = phi[b_dofs]
-        scale_src = b if np.max(np.abs(b)) > 1e-8 * np.max(np.abs(phi[w_idx])) else phi[w_idx]
-        pk = scale_src[np.argmax(np.abs(scale_src))]
-        phi = phi / pk
-        b = phi[b_dofs]
-        e_total = float(np.real(np.conj(phi) @ K @ phi))
-        e_frame = float(np.real(np.conj(phi) @ Kfr @ phi))
-        frac = e_frame / e_total if e_total > 0 else 0.0
-        if frac < 0.5:
-            proj = {name: abs(p @ b) for name, p in PATTERNS.items()}
-            kind = max(proj, key=proj.get)
-        else:
-            w = phi[w_idx]
-            sym = np.linalg.norm(w + w[mirror])
-            anti = np.linalg.norm(w - w[mirror])
-            kind = "frame bending" if sym >= anti else "frame torsion"
-        modes.append(
-            VehicleMode(
-                pair=Mode.from_pole(lj),
-                shape=b.copy(),
-                kind=kind,
-                frame_energy_fraction=frac,
-                dof_shape=phi,
-            )
+    Vb, Vw = V[b_dofs], V[w_idx]
+    # scale by B1..B4 unless they stand still (a frame mode with nodes at the B points)
+    use_b = np.max(np.abs(Vb), axis=0) > 1e-8 * np.max(np.abs(Vw), axis=0)
+    V = V / np.where(use_b, _peak_entries(Vb), _peak_entries(Vw))
+    Vb, Vw = V[b_dofs], V[w_idx]
+    nf = K_frame.shape[0]
+    e_total = _energies(K, V)
+    e_frame = _energies(K_frame, V[:nf])
+    frac = np.where(e_total > 0, e_frame / np.where(e_total > 0, e_total, 1.0), 0.0)
+    names = list(PATTERNS)
+    body_kind = np.argmax(np.abs(np.stack([PATTERNS[k] for k in names]) @ Vb), axis=0)
+    mirror = mirror_index(node_xy_m)
+    sym = np.linalg.norm(Vw + Vw[mirror], axis=0)
+    anti = np.linalg.norm(Vw - Vw[mirror], axis=0)
+    shapes = np.ascontiguousarray(V.T)  # one row per mode
+    return [
+        VehicleMode(
+            pair=Mode.from_pole(complex(lam[j])),
+            shape=Vb[:, j].copy(),
+            kind=(
+                names[body_kind[j]]
+                if frac[j] < 0.5
+                else ("frame bending" if sym[j] >= anti[j] else "frame torsion")
+            ),
+            frame_energy_fraction=float(frac[j]),
+            dof_shape=shapes[j],
         )
-    return modes
+        for j in range(lam.size)
+    ]
+
+
+def wheel_hop_frequencies_hz(M: np.ndarray, C: np.ndarray, K: np.ndarray, unsprung_mass_kg):
+    """(k,) wheel-hop frequency (Hz) of each of the last ``k`` DOFs (point masses).
+
+    The same definition as :func:`wheel_hop_mode_of` over :func:`classify_modes`'
+    modes (the mode with the largest share of its kinetic energy in that mass), without
+    naming every mode: the shares do not depend on the shapes' scaling.
+    """
+    mu = np.asarray(unsprung_mass_kg, dtype=float)
+    lam, V = _oscillatory_modes(M, C, K, None)
+    share = _kinetic_energy_shares(V, M, mu)  # (m, k)
+    return np.abs(lam[np.argmax(share, axis=0)]) / (2 * np.pi)
+
+
+def _kinetic_energy_shares(V: np.ndarray, M: np.ndarray, masses: np.ndarray) -> np.ndarray:
+    """(m, k): share of each column's kinetic energy in each of the last ``k`` DOFs."""
+    k = len(masses)
+    return (masses[:, None] * np.abs(V[-k:]) ** 2 / _energies(M, V)).T
 
 
 def kinetic_energy_fractions(mode: VehicleMode, M: np.ndarray, masses: np.ndarray) -> np.ndarray:
@@ -190,9 +231,13 @@ def kinetic_energy_fractions(mode: VehicleMode, M: np.ndarray, masses: np.ndarra
 
     Those DOFs are point masses ``masses`` (the full car's unsprung masses).
     """
-    phi = mode.dof_shape
-    k = len(masses)
-    return masses * np.abs(phi[-k:]) ** 2 / float(np.real(np.conj(phi) @ M @ phi))
+    masses = np.asarray(masses, dtype=float)
+    return _kinetic_energy_shares(mode.dof_shape[:, None], M, masses)[0]
+
+
+def _shares_of(modes: Sequence[VehicleMode], M: np.ndarray, unsprung_mass_kg) -> np.ndarray:
+    mu = np.asarray(unsprung_mass_kg, dtype=float)
+    return _kinetic_energy_shares(np.stack([md.dof_shape for md in modes], axis=1), M, mu)
 
 
 def label_wheel_hop(
@@ -202,10 +247,11 @@ def label_wheel_hop(
 
     ``M`` the full car's mass matrix with the four unsprung masses as its last DOFs.
     """
-    mu = np.asarray(unsprung_mass_kg, dtype=float)
+    if not modes:
+        return []
+    total = np.sum(_shares_of(modes, M, unsprung_mass_kg), axis=1)
     return [
-        replace(md, kind="wheel hop") if np.sum(kinetic_energy_fractions(md, M, mu)) > 0.5 else md
-        for md in modes
+        replace(md, kind="wheel hop") if t > 0.5 else md for md, t in zip(modes, total, strict=True)
     ]
 
 
@@ -213,5 +259,6 @@ def wheel_hop_mode_of(
     modes: Sequence[VehicleMode], M: np.ndarray, unsprung_mass_kg, corner_index: int
 ) -> VehicleMode:
     """The mode with the largest share of its kinetic energy in unsprung mass ``corner_index``."""
-    mu = np.asarray(unsprung_mass_kg, dtype=float)
-    return max(modes, key=lambda md: kinetic_energy_fractions(md, M, mu)[corner_index])
+    if not modes:
+        raise ValueError("no modes to pick the wheel hop from")
+    return modes[int(np.argmax(_shares_of(modes, M, unsprung_mass_kg)[:, corner_index]))]

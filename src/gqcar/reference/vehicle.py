@@ -39,7 +39,7 @@ Exactness
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg as sla
@@ -50,11 +50,39 @@ from gqcar.params import CarParameters, Suspension, paper_baseline
 from gqcar.reference.assembly import DOF_PER_NODE, assemble, rigid_modes
 from gqcar.reference.design import FOX_DESIGN, FrameDesign
 from gqcar.reference.force import ActuatorForce
-from gqcar.reference.modes import VehicleMode, classify_modes, label_wheel_hop, wheel_hop_mode_of
+from gqcar.reference.modes import (
+    VehicleMode,
+    classify_modes,
+    label_wheel_hop,
+    wheel_hop_frequencies_hz,
+)
 from gqcar.reference.secondorder import as_s, dynamic_solve, second_order_state_space
 from gqcar.steptests import StepTest, StepTests
 
 __all__ = ["ReferenceVehicle", "build_reference", "fox_like", "soft_frame_like"]
+
+
+_HOP_MEMO_SIZE = 64
+"""Cars whose wheel-hop frequencies a vehicle keeps (:meth:`ReferenceVehicle.wheel_hop_hz`)."""
+
+
+_RESPONSE_MEMO_SIZE = 8
+"""Car and grid pairs whose exact G a vehicle keeps (:meth:`ReferenceVehicle.ground_to_body`)."""
+
+
+def _remember(memo: dict, key, value, size: int) -> None:
+    if len(memo) >= size:
+        memo.pop(next(iter(memo)))  # the oldest entry first
+    memo[key] = value
+
+
+def _unsprung_values(car: CarParameters) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    u = car.unsprung
+    return (
+        u.mass_kg.per_corner(),
+        u.tyre_stiffness_N_per_m.per_corner(),
+        u.tyre_damping_Ns_per_m.per_corner(),
+    )
 
 
 def _corner_values(susp: Suspension) -> tuple[np.ndarray, np.ndarray]:
@@ -84,6 +112,11 @@ class ReferenceVehicle:
     test_suspension: Suspension
     design: FrameDesign
     frame_stiffness_scale: float = 1.0
+    _hop_memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    """Full-car wheel-hop frequencies per car (:meth:`wheel_hop_hz`): the vehicle is
+    immutable, so a car's answer never changes; ``replace`` starts an empty memo."""
+    _response_memo: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    """:meth:`ground_to_body` per car and grid (the same reasoning)."""
 
     # ---- basic properties
 
@@ -314,6 +347,16 @@ class ReferenceVehicle:
         the suspension base, with suspension ``car.suspension``.
         """
         s = as_s(s)
+        # kept per car and grid: a comparison, its figure and the caller ask for the
+        # same exact G on the same grid (one complex solve per frequency each time)
+        key = (s.tobytes(), bool(unsprung), self._car_key(car))
+        G = self._response_memo.get(key)
+        if G is None:
+            G = self._ground_to_body(s, car, unsprung)
+            _remember(self._response_memo, key, G, _RESPONSE_MEMO_SIZE)
+        return G.copy()
+
+    def _ground_to_body(self, s: np.ndarray, car: CarParameters, unsprung: bool) -> np.ndarray:
         if not unsprung:
             Kt, Ct = self._with_suspension(car.suspension)
             kn, cn = _corner_values(car.suspension)
@@ -389,11 +432,24 @@ class ReferenceVehicle:
         Returns the *undamped natural* frequency ``|lambda| / 2 pi`` of the full-car
         mode (``car.suspension``, unsprung masses and tyres) with the largest share
         of its kinetic energy in that corner's unsprung mass
-        (:func:`gqcar.reference.modes.wheel_hop_mode_of`).
+        (:func:`gqcar.reference.modes.wheel_hop_frequencies_hz`, the definition of
+        :func:`gqcar.reference.modes.wheel_hop_mode_of`).  One eigen-decomposition
+        gives all four corners; they are kept per car (suspension, unsprung masses,
+        tyres), so asking again for the same car costs nothing.
         """
-        modes, Mf = self._full_car_all_modes(car, None)
-        mu = car.unsprung.mass_kg.per_corner()
-        return wheel_hop_mode_of(modes, Mf, mu, corner_index(corner)).frequency_hz
+        i = corner_index(corner)
+        key = self._car_key(car)
+        hz = self._hop_memo.get(key)
+        if hz is None:
+            Mf, Cf, Kf = self._full_car(car)
+            hz = wheel_hop_frequencies_hz(Mf, Cf, Kf, car.unsprung.mass_kg.per_corner())
+            _remember(self._hop_memo, key, hz, _HOP_MEMO_SIZE)
+        return float(hz[i])
+
+    @staticmethod
+    def _car_key(car: CarParameters) -> tuple[bytes, ...]:
+        """What the full car takes from ``car``: new suspension, unsprung masses, tyres."""
+        return tuple(a.tobytes() for a in (*_corner_values(car.suspension), *_unsprung_values(car)))
 
 
 def build_reference(

@@ -22,8 +22,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from expfit import numerics
 from gqcar.corners import CORNERS
 from gqcar.plots import style
+from gqcar.ride.metrics import DEFAULT_N_POINTS, RideResult, RoadSpec, ride_batch, ride_function
 
 __all__ = [
     "RIDE_CHUNK",
@@ -73,8 +75,6 @@ def ride_variants(
     :func:`gqcar.ride.ride` on one variant's car for its PSDs.  ``progress(done, N)``
     after each chunk.
     """
-    from gqcar.ride.metrics import DEFAULT_N_POINTS, RideResult, RoadSpec, ride_batch
-
     cars = list(cars)
     road = road or RoadSpec()
     n_points = DEFAULT_N_POINTS if n_points is None else int(n_points)
@@ -199,8 +199,6 @@ def ride_terms(model, car, speeds_mps, road=None, *, n_points: int = 801):
     :func:`gqcar.ride.ride`'s for speed inside an optimiser (the rule's error is
     ``O(h^2)``, :mod:`gqcar.ride.metrics`); report the tuned car with ``ride``.
     """
-    from gqcar.ride.metrics import RoadSpec, ride_function
-
     f = ride_function(model, car.geometry, speeds_mps, road or RoadSpec(), n_points)
     p0 = car.corner_arrays()
 
@@ -241,8 +239,6 @@ def ride_objective(
     to a constrained solver.  Returns ``(J, dJ)``, both jitted; call them inside
     ``expfit.numerics()``.
     """
-    from expfit import numerics
-
     comfort, road_holding = ride_terms(model, car, speeds_mps, road, n_points=n_points)
     with numerics():
         a0 = float(jax.jit(comfort)(jnp.asarray(car.corner_arrays().c_new)))
