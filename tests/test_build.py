@@ -16,6 +16,7 @@ import pytest
 
 from gqcar.build import BuildResult, build, frequency_domain_g_ii, poly_text
 from gqcar.chain import chain_frequency_response
+from gqcar.corners import CORNERS
 from gqcar.params import paper_baseline
 from gqcar.quarter_car import QuarterCar, wheel_hop_eq27_hz
 
@@ -25,7 +26,8 @@ _spec = importlib.util.spec_from_file_location(
 syn = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(syn)
 
-CONTRACT_FIELDS = (
+# RESULT.json fields every build writes (docs/formats.md)
+RESULT_FIELDS = (
     "dc_gain",
     "reduced",
     "wheel_hop_hz",
@@ -33,6 +35,73 @@ CONTRACT_FIELDS = (
     "full_order",
     "hankel_singular_values",
 )
+
+
+def exact_vehicle_modes(body: dict, car, Dc: np.ndarray | None = None):
+    """Poles and FL..RR unsprung kinetic-energy shares of the synthetic full car (no chain).
+
+    The body of ``test_receptance.py`` assembled directly with the new suspension,
+    unsprung masses and tyres (as ``test_chain.exact_chain``); ``Dc``: a static compliance
+    behind massless attachment nodes, where the suspension is swapped.  The poles are
+    the finite generalized eigenvalues of ``s^2 M + s C + K``; each pair's energy share
+    ``m_u |v_u|^2 / sum m |v|^2`` names the corner whose hop it is.
+    """
+    import scipy.linalg as sla
+
+    M, E, n = body["M"], body["E"], body["n"]
+    kn = car.suspension.stiffness_N_per_m.per_corner()
+    cn = car.suspension.damping_Ns_per_m.per_corner()
+    mu = car.unsprung.mass_kg.per_corner()
+    kt = car.unsprung.tyre_stiffness_N_per_m.per_corner()
+    ct = car.unsprung.tyre_damping_Ns_per_m.per_corner()
+    Z = np.zeros
+    if Dc is None:
+        K, C = syn.with_suspension(body, kn, cn)
+        Mq, Kq, Cq, Ey, nq = M, K, C, E, n
+    else:
+        ko = car.test.stiffness_N_per_m.per_corner()
+        co = car.test.damping_Ns_per_m.per_corner()
+        K, C = syn.with_suspension(body, ko, co)
+        KD = np.linalg.solve(Dc, np.eye(4))
+        Mq = np.block([[M, Z((n, 4))], [Z((4, n)), Z((4, 4))]])
+        Kq = np.block([[K + E @ KD @ E.T, -E @ KD], [-KD @ E.T, KD + np.diag(kn - ko)]])
+        Cq = np.block([[C, Z((n, 4))], [Z((4, n)), np.diag(cn - co)]])
+        Ey, nq = np.vstack([Z((n, 4)), np.eye(4)]), n + 4
+    Mf = np.block([[Mq, Z((nq, 4))], [Z((4, nq)), np.diag(mu)]])
+    Kf = np.block([[Kq, -Ey @ np.diag(kn)], [-np.diag(kn) @ Ey.T, np.diag(kn + kt)]])
+    Cf = np.block([[Cq, -Ey @ np.diag(cn)], [-np.diag(cn) @ Ey.T, np.diag(cn + ct)]])
+    N = Mf.shape[0]
+    lam, V = sla.eig(
+        np.block([[Z((N, N)), np.eye(N)], [-Kf, -Cf]]),
+        np.block([[np.eye(N), Z((N, N))], [Z((N, N)), Mf]]),
+    )
+    finite = np.isfinite(lam)  # the massless nodes give infinite eigenvalues
+    lam, V = lam[finite], V[:N, finite]
+    ke = np.abs(V) ** 2 * np.diag(Mf)[:, None]
+    return lam, ke[nq:] / ke.sum(axis=0)
+
+
+def exact_hops_hz(body: dict, car, Dc: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Per corner, the hop frequencies (Hz) of the exact car: pairs with >= 40 % of
+    their kinetic energy in that corner's unsprung mass (the in- and anti-phase pair)."""
+    lam, share = exact_vehicle_modes(body, car, Dc)
+    up = lam.imag > 0
+    return {c: np.abs(lam[up][share[k, up] >= 0.4]) / (2 * np.pi) for k, c in enumerate(CORNERS)}
+
+
+def tf_hop_hz(den: np.ndarray, eq27_hz: float) -> float:
+    """The hop of G_red from the roots of its denominator (not its state space): the
+    lightly damped pair nearest eq. (27) in 3-40 Hz."""
+    p = np.roots(den)
+    p = p[p.imag > 0]
+    hz, zeta = np.abs(p) / (2 * np.pi), -p.real / np.abs(p)
+    ok = (hz >= 3.0) & (hz <= 40.0) & (zeta < 0.5)
+    return float(hz[ok][np.argmin(np.abs(np.log(hz[ok] / eq27_hz)))])
+
+
+def _body_car():
+    body, _ = syn.paper_body_model(seed=1)
+    return body, paper_baseline()
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +162,7 @@ def test_truncate_and_wheel(setup):
 def test_result_json(setup, tmp_path):
     _, _, r = setup
     doc = r.to_result_json()
-    for k in CONTRACT_FIELDS:
+    for k in RESULT_FIELDS:
         assert k in doc, k
     doc = json.loads(json.dumps(doc))  # JSON-serialisable
     assert doc["dc_gain"] == r.dc_gain
@@ -102,7 +171,40 @@ def test_result_json(setup, tmp_path):
     assert doc["wheel_hop_eq27_hz"] == r.wheel_hop_eq27_hz
     assert doc["full_order"] == r.full_order
     assert doc["hankel_singular_values"] == list(r.hsv)
-    assert 5.0 < doc["wheel_hop_hz"] < 30.0
+    # the hop of G_red, recomputed from its transfer function (roots of den); np.roots
+    # of a degree-6 polynomial with well separated roots is accurate to ~1e-12
+    assert doc["wheel_hop_hz"] == pytest.approx(tf_hop_hz(r.den, r.wheel_hop_eq27_hz), rel=1e-9)
+    # the full-order hop is a hop of the exact car (eigenvalues of its direct assembly,
+    # 1e-9: the chain matches the exact physics to 1e-8 in |G|, poles far better)
+    hops = exact_hops_hz(*_body_car())
+    every = np.concatenate(list(hops.values()))
+    check = doc["reduction_check"]
+    assert np.min(np.abs(every / check["full_hop_hz"] - 1)) < 1e-9
+    # order 6 keeps no hop: its lightly damped pair nearest eq. (27) is > 8 % (the
+    # REDUCED_HOP_SHIFTED limit, docs/warnings.md) below every exact hop, so both flags
+    # must be raised
+    assert np.max(doc["wheel_hop_hz"] / every) < 1 - 0.08
+    assert {"REDUCED_HOP_SHIFTED", "NO_HOP_PAIR"} <= set(doc["flags"])
+    assert check["hop_shift"] == pytest.approx(
+        abs(doc["wheel_hop_hz"] / check["full_hop_hz"] - 1), rel=1e-9
+    )
+
+
+@pytest.mark.parametrize("static", [False, True])
+def test_high_order_hop_is_the_exact_hop(setup, static):
+    """At order 14 (a near-exact reduction of this 6-pair body) G_red's hop is the FL hop
+    of the exact car: one pair stands for the front in- and anti-phase hops, so it must
+    lie within their spread of them, a limit set by the physics, not by the code."""
+    model, car, _ = setup
+    body, _ = _body_car()
+    Dc = syn.static_compliance() if static else None
+    m = syn.unconstrained(model) if static else model
+    r = build(m, car, order=14)
+    front = exact_hops_hz(body, car, Dc)["FL"]
+    assert front.size == 2
+    spread = front.max() / front.min() - 1
+    assert np.min(np.abs(np.log(r.wheel_hop_hz / front))) <= spread
+    assert "REDUCED_HOP_SHIFTED" not in {f.name for f in r.flags}
 
 
 def test_summary_and_appendix_c_form(setup):
@@ -134,8 +236,15 @@ def test_static_compliance_model_builds(setup):
     fd = frequency_domain_g_ii(md, car, f)
     np.testing.assert_allclose(r.frequency_response(f)["full"], fd, rtol=1e-9, atol=0)
     assert r.dc_gain_reduced == pytest.approx(r.dc_gain, rel=1e-9)
-    # the fast real Maxwell poles are discarded by the reduction: G_red keeps the hop
-    assert 5.0 < r.wheel_hop_hz < 30.0
+    # the poles of G are those of the exact car with the compliance behind massless
+    # nodes (its fast real Maxwell poles included); the reduction discards the latter
+    lam, _ = exact_vehicle_modes(*_body_car(), Dc=md.static_compliance_m_per_N)
+    p = r.G.poles()
+    assert max(np.min(np.abs(p - x)) / abs(x) for x in lam) < 1e-8
+    assert r.real_poles.size == 0 or np.max(np.abs(r.real_poles)) < 1e-3 * np.min(
+        np.abs(lam[lam.imag == 0])
+    )
+    assert r.wheel_hop_hz == pytest.approx(tf_hop_hz(r.den, r.wheel_hop_eq27_hz), rel=1e-9)
     assert r.to_result_json()["model"]["static_compliance"] is True
 
 
@@ -174,11 +283,17 @@ def test_softer_damper_maxwell_artefact_is_residualised(setup, monkeypatch):
 
 
 @pytest.mark.parametrize(
-    "kw", [{"wheel": "XX"}, {"proper": "maybe"}, {"method": "foo"}, {"order": 0}]
+    ("kw", "match"),
+    [
+        ({"wheel": "XX"}, "wheel must be one of FL, FR, RL, RR, got 'XX'"),
+        ({"proper": "maybe"}, "proper must be 'keep' or 'drop', got 'maybe'"),
+        ({"method": "foo"}, "method must be 'matchdc' or 'truncate', got 'foo'"),
+        ({"order": 0}, "order must be an integer >= 1, got 0"),
+    ],
 )
-def test_bad_arguments(setup, kw):
+def test_bad_arguments(setup, kw, match):
     model, car, _ = setup
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match=re.escape(match)):
         build(model, car, **kw)
 
 

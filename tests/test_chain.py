@@ -290,7 +290,7 @@ def test_body_inputs(setup):
     assert isinstance(b, BodyMatrices)
     ref = ground_to_body(model, car).frequency_response(S[:5])
     assert np.array_equal(ground_to_body(b, car).frequency_response(S[:5]), ref)
-    with pytest.raises(TypeError):
+    with pytest.raises(TypeError, match="expected a ModalModel, BodyMatrices or StateSpace"):
         ground_to_body(object(), car)  # type: ignore[arg-type]
 
 

@@ -75,7 +75,7 @@ def test_noise_free_three_pairs_sixteen_channels() -> None:
     assert est.candidates.energy_share.sum() == pytest.approx(1.0)
     assert est.candidates.selected.sum() == 3
     np.testing.assert_allclose(est.poles, -est.sigma + 1j * est.omega)
-    with pytest.raises(ValueError):  # frozen all the way down
+    with pytest.raises(ValueError, match="read-only"):  # frozen all the way down
         est.sigma[0] = 1.0
 
 

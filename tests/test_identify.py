@@ -157,7 +157,25 @@ def test_model_json_round_trip(fox_auto):
 def test_report(fox_auto, rig_auto):
     text = fox_auto.report()
     assert "sigma" in text and "zeta" in text and "NRMSE" in text and "<- chosen" in text
-    assert "RR" in text.splitlines()[-1] or "WARNING" in text or "solver" in text
+    lines = text.splitlines()
+    f = fox_auto.fit
+    # one row per pair, carrying the fit's numbers (to the printed 4 decimals)
+    head = next(i for i, ln in enumerate(lines) if "sigma [1/s]" in ln)
+    for k, row in enumerate(lines[head + 1 : head + 1 + f.n_pairs]):
+        assert row.split()[0] == str(k + 1)
+        assert f"{f.sigma[k]:.4f}" in row and f"{f.frequency_hz[k]:.4f}" in row
+    # the NRMSE grid: the RR row holds nrmse_grid()'s last row, in order
+    grid = next(i for i, ln in enumerate(lines) if ln.startswith("    test "))
+    rr = next(ln for ln in lines[grid:] if ln.startswith("    RR "))
+    np.testing.assert_allclose(
+        [float(v) for v in rr.split()[1:]], fox_auto.nrmse_grid()[3], rtol=5e-3
+    )  # printed with 3 significant digits: half a unit in the last digit is <= 5e-3
+    # the order table marks the chosen order, and only that one
+    chosen = [ln for ln in lines if ln.endswith("<- chosen")]
+    assert len(chosen) == 1 and int(chosen[0].split()[0]) == f.n_pairs
+    solver = [ln for ln in lines if ln.startswith("  solver: ")]
+    assert len(solver) == 1 and f"{f.solver['iterations']} iterations" in solver[0]
+    assert sum(ln.startswith("  WARNING: ") for ln in lines) == len(f.warnings)
     assert rig_auto.tests["FL"].step_force_N == pytest.approx(985.0, abs=0.5)
     assert "input: measured" in rig_auto.report()
 

@@ -10,6 +10,7 @@ The Fisher covariance itself is validated by Monte Carlo in ``test_uncertainty.p
 from __future__ import annotations
 
 import argparse
+import re
 
 import numpy as np
 import pytest
@@ -110,8 +111,39 @@ def test_command_bad_input_one_line(argv, match):
 def test_cli_exit_code_2(capsys):
     from gqcar import cli
 
-    if "plan" not in cli.COMMANDS:
-        pytest.skip("gqcar plan is not registered in gqcar.cli yet")
+    assert "plan" in cli.COMMANDS
     assert cli.main(["plan", "--rate", "0"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--rate" in err[0]
+
+
+def test_cli_unknown_option_names_plan_help(capsys):
+    """An unknown option is reported by the subcommand, whose --help lists the options."""
+    from gqcar import cli
+
+    assert cli.main(["plan", "--rates=100"]) == 2
+    assert capsys.readouterr().err == (
+        "gqcar plan: error: unrecognized arguments: --rates=100 (see gqcar plan --help)\n"
+    )
+
+
+@pytest.mark.parametrize(
+    ("output", "message"),
+    [
+        ("missing/p.json", "{o}: directory {t}/missing does not exist; create it first"),
+        ("dir", "{o}: is a directory; give the name of the file to write"),
+    ],
+)
+def test_bad_output_refused_before_planning(tmp_path, monkeypatch, output, message):
+    """-o into a missing folder or onto a folder: refused (nothing created), before plan()."""
+    import gqcar.plan
+
+    def no_plan(*args, **kwargs):
+        raise AssertionError("plan() ran before -o was checked")
+
+    monkeypatch.setattr(gqcar.plan, "plan", no_plan)
+    (tmp_path / "dir").mkdir()
+    o = tmp_path / output
+    with pytest.raises(InputError, match=re.escape(message.format(o=o, t=tmp_path))):
+        _run(["--rate", "100", "-o", str(o)])
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["dir"]

@@ -197,7 +197,7 @@ def test_strictly_proper_full_model_and_proper_options():
     assert zero.reduced.dcgain()[0, 0] == pytest.approx(dc - d, abs=1e-9)
     # the function form, and its MIMO restriction
     np.testing.assert_allclose(drop_feedthrough(keep.reduced).C, drop.reduced.C)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="defined for SISO systems"):
         drop_feedthrough(StateSpace(-np.eye(2), np.eye(2), np.eye(2), np.eye(2)))
 
 

@@ -321,6 +321,10 @@ def test_step_final_value_is_static_compliance_times_force(fox):
 # --------------------------------------------------------------------------- modes
 
 
+# body modes on the test suspension, docs/reference-vehicle.md: kind -> (f_n Hz, zeta)
+DOC_BODY_MODES = {"roll": (2.120, 0.1511), "heave": (2.230, 0.1495), "pitch": (2.765, 0.2052)}
+
+
 def test_fox_like_modes(fox):
     modes = fox.modes()
     print("\nfox_like() modes, baseline suspension (Table 2 original):")
@@ -328,10 +332,17 @@ def test_fox_like_modes(fox):
     freqs = [m.frequency_hz for m in modes]
     assert freqs == sorted(freqs) and len(modes) == fox.n_dofs  # all modes oscillatory
     body = modes[:3]
-    assert {m.kind for m in body} == {"heave", "pitch", "roll"}
+    assert [m.kind for m in body] == list(DOC_BODY_MODES)
+    # the eigenvalues of the body's state space (a second route to the same poles)
+    poles = np.linalg.eigvals(fox.body_state_space().A)
     for m in body:
-        assert 1.8 < m.frequency_hz < 3.6
-        assert 0.08 < m.damping_ratio < 0.4
+        f_doc, zeta_doc = DOC_BODY_MODES[m.kind]
+        # docs/reference-vehicle.md prints f_n to 3 and zeta to 4 decimals: the tolerance
+        # is twice the half unit of the last printed digit
+        assert m.frequency_hz == pytest.approx(f_doc, abs=1e-3), m.kind
+        assert m.damping_ratio == pytest.approx(zeta_doc, abs=1e-4), m.kind
+        pole = complex(-m.sigma_per_s, m.omega_rad_s)
+        assert np.min(np.abs(poles - pole)) <= 1e-9 * abs(pole), m.kind
         assert m.frame_energy_fraction < 0.05
         assert m.omega_rad_s == pytest.approx(
             m.frequency_hz * 2 * np.pi * np.sqrt(1 - m.damping_ratio**2), rel=1e-9

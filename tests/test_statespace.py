@@ -99,7 +99,7 @@ def test_subsystem_and_bode():
     w = 2 * np.pi * f
     np.testing.assert_allclose(mag, 1 / np.abs(1j * w + 2), rtol=1e-13)
     np.testing.assert_allclose(ph, -np.degrees(np.arctan(w / 2)), atol=1e-10)
-    with pytest.raises(IndexError):
+    with pytest.raises(IndexError, match=r"subsystem\(2, 0\) of a system with 2 outputs"):
         sys.subsystem(2, 0)
     # phase is unwrapped past -180 deg: 1/(s+1)^3 -> -3 atan(w)
     cube = StateSpace.from_tf([1.0], [1.0, 3.0, 3.0, 1.0])

@@ -67,6 +67,17 @@ class _Parser(argparse.ArgumentParser):
         print(f"{self.prog}: error: {one_line} (see {self.prog} --help)", file=sys.stderr)
         raise SystemExit(2)
 
+    def parse_args(self, args=None, namespace=None):  # type: ignore[override]
+        # argparse reports a subcommand's unknown options from the top-level parser
+        # ("gqcar: error: ..."); report them from the subcommand's, so that the hint
+        # names the help that lists its options.
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            choices = getattr(self, "command_parsers", {})
+            owner = choices.get(getattr(parsed, "command", None), self)
+            owner.error(f"unrecognized arguments: {' '.join(extras)}")
+        return parsed
+
 
 def _clean_help(parser: argparse.ArgumentParser) -> None:
     parser.description = plain(parser.description)
@@ -103,6 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
                 continue  # command not available in this build
             raise
         module.add_parser(sub)
+    parser.command_parsers = dict(sub.choices)
     _clean_help(parser)
     return parser
 

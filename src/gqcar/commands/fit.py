@@ -21,6 +21,7 @@ import json
 from pathlib import Path
 
 from gqcar.errors import InputError
+from gqcar.io.atomic import check_target  # light: no JAX for --help
 from gqcar.steptests import INPUT_MODELS  # light: no JAX for --help
 
 
@@ -80,8 +81,14 @@ def run(args) -> int:
         raise InputError(f"{out}: is a directory, expected the MODEL.json file to write")
     if not out.parent.exists():
         raise InputError(f"{out}: directory {out.parent} does not exist")
-    if args.plot is not None and not Path(args.plot).parent.exists():
-        raise InputError(f"{args.plot}: directory {Path(args.plot).parent} does not exist")
+    # every output path is checked here, before the fit: a bad one must not cost a fit
+    if args.plot is not None:
+        plot = Path(args.plot)
+        if not plot.parent.exists():
+            raise InputError(f"{plot}: directory {plot.parent} does not exist")
+        check_target(plot)  # an existing folder, or a parent that is a file
+        if plot.resolve() == out.resolve():
+            raise InputError(f"{plot}: --plot names the MODEL.json of -o; give another file")
 
     from gqcar.io.steptest_csv import atomic_write_text, parse_trigger, read_step_tests
 

@@ -17,10 +17,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
+from gqcar.io.atomic import atomic_write_text, check_target  # light: no JAX for --help
 
 __all__ = ["add_parser", "parse_list", "run"]
 
@@ -75,11 +75,9 @@ def run(args) -> int:
         raise InputError(f"--tests: give all four corners or FL,RL, got {args.tests!r}")
     if args.wheel not in CORNERS:
         raise InputError(f"--wheel: must be one of {', '.join(CORNERS)}, got {args.wheel!r}")
-    out = None
-    if args.output is not None:
-        out = Path(args.output)
-        if out.is_dir() or not out.parent.is_dir():
-            raise InputError(f"{out}: -o needs a file name in an existing folder")
+    # checked before the (costly) plan, and as gqcar fit does: a missing folder is
+    # refused, never created
+    out = None if args.output is None else check_target(args.output)
     if args.car is not None:
         from gqcar.io.car_toml import read_car
 
@@ -108,7 +106,5 @@ def run(args) -> int:
     )
     print(format_table(rows, args.wheel))
     if out is not None:
-        from expfit.result import write_text_atomic
-
-        write_text_atomic(out, json.dumps({"rows": [r.to_dict() for r in rows]}, indent=2))
+        atomic_write_text(out, json.dumps({"rows": [r.to_dict() for r in rows]}, indent=2) + "\n")
     return 0
