@@ -66,6 +66,7 @@ import scipy.linalg
 
 from gqcar.chain import chain_frequency_response, ground_to_body, maxwell_poles
 from gqcar.corners import CORNERS, corner_index
+from gqcar.hop import full_order_wheel_hop_mode
 from gqcar.lti.modes import (
     HOP_BAND_HZ,
     HOP_MAX_DAMPING,
@@ -346,7 +347,10 @@ def _check_grid(*systems: ModalSISO) -> np.ndarray:
 
 
 def check_reduction(
-    full: StateSpace | ModalSISO, reduced: StateSpace, eq27_hz: float
+    full: StateSpace | ModalSISO,
+    reduced: StateSpace,
+    eq27_hz: float,
+    full_hop_hz: float | None = None,
 ) -> ReductionCheck:
     """Measure G_red against the full-order G_ii (what the reduction's warnings rest on).
 
@@ -366,7 +370,10 @@ def check_reduction(
     inb = (f >= DEFAULT_BAND_HZ[0]) & (f <= DEFAULT_BAND_HZ[1])
     band_err = float(np.max(err[inb]) / np.max(np.abs(g[inb])))
     hop_red = wheel_hop_mode(modes_of(rm.poles), eq27_hz)
-    hop_full = wheel_hop_mode(modes_of(fm.poles), eq27_hz)
+    # G_ii has the hops of all four wheels, a few per cent apart: the full-order hop is
+    # the one the build picked by mode shape (gqcar.hop, ``full_hop_hz``); the pole
+    # nearest eq. (27) only without it
+    hop_full = wheel_hop_mode(modes_of(fm.poles), eq27_hz if full_hop_hz is None else full_hop_hz)
     pf, peak_f = fm.pair_peaks()
     pr, peak_r = rm.pair_peaks()
     full_hz = np.abs(pf[peak_f >= DOMINANCE * gmax]) / (2 * math.pi)
@@ -435,6 +442,7 @@ def order_advice(
     band_hz: tuple[float, float] | None = None,
     max_order: int = RECOMMEND_MAX_ORDER,
     stop_at_first: bool = True,
+    full_hop_hz: float | None = None,
 ) -> OrderAdvice:
     """Reduce G_ii at orders 2, 3, ... and check each (:func:`check_reduction`).
 
@@ -450,7 +458,7 @@ def order_advice(
     for n in range(2, n_max + 1):
         try:
             red = balred(G_ii, n, method=method, proper=proper, band_hz=band_hz)
-            c = check_reduction(fm, red.reduced, eq27_hz)
+            c = check_reduction(fm, red.reduced, eq27_hz, full_hop_hz)
         except (ValueError, np.linalg.LinAlgError, NoWheelHopError):
             continue
         rows.append((n, c, float(2.0 * np.sum(hsv[n:]) / gmax)))
@@ -691,6 +699,7 @@ class BuildResult:
             method=self.reduction.method,
             proper=self.reduction.proper,
             band_hz=self.reduction.band_hz,
+            full_hop_hz=self.check.full_hop_hz,
         )
 
     @property
@@ -1016,7 +1025,9 @@ def build(
     qc = QuarterCar.from_car(car, wheel)
     eq27 = qc.wheel_hop_eq27_hz()
     hop = wheel_hop_mode(modes, eq27)
-    check = check_reduction(G_ii, red.reduced, eq27)
+    check = check_reduction(
+        G_ii, red.reduced, eq27, full_order_wheel_hop_mode(model, car, wheel).frequency_hz
+    )
     unc = (
         None
         if covariance is None

@@ -80,6 +80,7 @@ import scipy.linalg
 from expfit import in_numerics
 from gqcar.corners import CORNERS, corner_index
 from gqcar.errors import InputError
+from gqcar.hop import full_order_wheel_hop_mode
 from gqcar.params import CarParameters
 
 __all__ = [
@@ -1145,7 +1146,9 @@ def propagate(
         A = np.asarray(_g_jit(th, j, ca, static)[0])
         lam, vl, vr = scipy.linalg.eig(A, left=True, right=True)
         modes = [m for m in modes_of(lam) if HOP_BAND_HZ[0] <= m.frequency_hz <= HOP_BAND_HZ[1]]
-        hop = wheel_hop_mode(modes, eq27)
+        # the hop of this wheel by mode shape (gqcar.hop), as the build's check: G has
+        # the hops of all four wheels, a few per cent apart
+        hop = wheel_hop_mode(modes, full_order_wheel_hop_mode(model, car, wheel).frequency_hz)
         k = int(np.argmin(np.abs(lam - hop.pole)))
         x, y = vr[:, k], vl[:, k]
         yx = np.vdot(y, x)
