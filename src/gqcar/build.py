@@ -67,6 +67,7 @@ import scipy.linalg
 from gqcar.chain import chain_frequency_response, ground_to_body, maxwell_poles
 from gqcar.corners import CORNERS, corner_index
 from gqcar.hop import full_order_wheel_hop_mode
+from gqcar.lti.band_limited import DEFAULT_BAND_HZ
 from gqcar.lti.modes import (
     HOP_BAND_HZ,
     HOP_MAX_DAMPING,
@@ -161,7 +162,6 @@ DOMINANCE = 0.05
 """A pole pair is *dominant* when its own peak ``|r/(j w - p) + conj|`` at ``w = |p|`` is at
 least this fraction of max |G_ii|: a pair below it cannot move |G| by a tenth of the peak on
 its own, so its frequency is not a claim about a mode of the car."""
-DEFAULT_BAND_HZ = (0.5, 20.0)
 """The band of the frequency-limited reduction (:func:`gqcar.lti.band_limited.band_reduce`)."""
 DEFAULT_REDUCTION_BAND_HZ: tuple[float, float] | None = DEFAULT_BAND_HZ
 """:func:`build`'s default ``band_hz`` (None: the paper's plain balanced reduction); chosen on

@@ -94,6 +94,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from expfit import numerics
+from gqcar.build import DEFAULT_REDUCTION_BAND_HZ
 from gqcar.chain import BodyMatrices, body_state_space, chain_matrices
 from gqcar.corners import CORNERS, corner_index
 from gqcar.errors import InputError
@@ -659,6 +660,7 @@ def run_study(
     freq_hz: np.ndarray | None = None,
     t_s: np.ndarray | None = None,
     reduce: bool | str = "auto",
+    band_hz: tuple[float, float] | None = DEFAULT_REDUCTION_BAND_HZ,
     n_peaks: int = N_PEAKS,
     road: RoadSpec | None = None,
     speeds_mps: Sequence[float] | float = (20.0,),
@@ -680,6 +682,8 @@ def run_study(
             :func:`default_time_grid`; ``t_s`` must start at 0).
         reduce: ``True``, ``False`` or ``"auto"`` (<= :data:`REDUCE_AUTO_MAX` variants);
             when it is not computed, ``StudyResult.reduced_note`` says why.
+        band_hz: the reduction's band, as :func:`gqcar.build.build` (default the same;
+            None: the paper's plain balanced truncation).
         road: an ISO 8608 road (:class:`gqcar.ride.RoadSpec`): add the ride metrics of
             every variant at ``speeds_mps`` (m/s) on a grid of ``ride_points`` spatial
             frequencies (default :data:`gqcar.ride.metrics.DEFAULT_N_POINTS`); needs
@@ -759,7 +763,7 @@ def run_study(
         for v in range(N):
             g = StateSpace(A[v], b[v][:, None], c[v][None, :], np.zeros((1, 1)))
             try:
-                modes = modes_of(balred(g, order).reduced.poles())
+                modes = modes_of(balred(g, order, band_hz=band_hz).reduced.poles())
                 hop_r[v] = wheel_hop_mode(
                     modes, QuarterCar.from_car(cars[v], wheel).wheel_hop_eq27_hz()
                 ).frequency_hz

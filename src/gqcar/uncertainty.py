@@ -81,6 +81,7 @@ from expfit import in_numerics
 from gqcar.corners import CORNERS, corner_index
 from gqcar.errors import InputError
 from gqcar.hop import full_order_wheel_hop_mode
+from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 
 __all__ = [
@@ -1148,7 +1149,13 @@ def propagate(
         modes = [m for m in modes_of(lam) if HOP_BAND_HZ[0] <= m.frequency_hz <= HOP_BAND_HZ[1]]
         # the hop of this wheel by mode shape (gqcar.hop), as the build's check: G has
         # the hops of all four wheels, a few per cent apart
-        hop = wheel_hop_mode(modes, full_order_wheel_hop_mode(model, car, wheel).frequency_hz)
+        # (a bare pole-residue model, e.g. gqcar.plan's, has no body block: eq. (27) then)
+        near = (
+            full_order_wheel_hop_mode(model, car, wheel).frequency_hz
+            if isinstance(model, ModalModel)
+            else eq27
+        )
+        hop = wheel_hop_mode(modes, near)
         k = int(np.argmin(np.abs(lam - hop.pole)))
         x, y = vr[:, k], vl[:, k]
         yx = np.vdot(y, x)
