@@ -274,7 +274,9 @@ def test_softer_damper_maxwell_artefact_is_residualised(setup, monkeypatch):
     assert r.dc_gain == pytest.approx(frequency_domain_g_ii(md, soft, [0.0])[0].real, rel=1e-9)
     assert r.to_result_json()["residualized_poles_rad_s"] == list(r.residualized)
     # an unstable pole that is not far above the modes is not an artefact: refused
-    monkeypatch.setattr(gb, "ARTEFACT_POLE_FACTOR", 1e30)
+    import gqcar.lti.residualize as lr
+
+    monkeypatch.setattr(lr, "ARTEFACT_POLE_FACTOR", 1e30)
     with pytest.raises(gb.UnstableChainError, match="Maxwell poles") as info:
         build(md, soft)
     assert np.all(info.value.poles.real > 0)

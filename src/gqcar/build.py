@@ -47,7 +47,7 @@ unstable: the compliance stands for modes above the band whose mass it does
 not carry, so the pole is an artefact far above every identified mode.
 :func:`build` residualises such poles (:func:`gqcar.lti.residualize.residualize`:
 their steady state replaces them, DC gain exact, in-band change of order
-``|s| / |pole|``) when they lie above :data:`ARTEFACT_POLE_FACTOR` times the
+``|s| / |pole|``) when they lie above :data:`gqcar.lti.residualize.ARTEFACT_POLE_FACTOR` times the
 fastest identified mode, and says so in :attr:`BuildResult.residualized`;
 any other unstable pole raises :class:`UnstableChainError` (the
 frequency-domain chain, :func:`frequency_domain_g_ii`, still works).
@@ -67,7 +67,7 @@ import scipy.linalg
 from gqcar.chain import chain_frequency_response, ground_to_body, maxwell_poles
 from gqcar.corners import CORNERS, corner_index
 from gqcar.hop import full_order_wheel_hop_mode
-from gqcar.lti.band_limited import DEFAULT_BAND_HZ
+from gqcar.lti.band_limited import DEFAULT_BAND_HZ, DEFAULT_REDUCTION_BAND_HZ
 from gqcar.lti.modes import (
     HOP_BAND_HZ,
     HOP_MAX_DAMPING,
@@ -78,7 +78,7 @@ from gqcar.lti.modes import (
     wheel_hop_mode,
 )
 from gqcar.lti.reduction import BalredResult, balred, hankel_singular_values
-from gqcar.lti.residualize import residualize
+from gqcar.lti.residualize import residualize_maxwell_artefacts
 from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
@@ -127,27 +127,6 @@ class UnstableChainError(ValueError):
         self.poles = poles
 
 
-def residualize_maxwell_artefacts(
-    G: StateSpace, fastest_mode_rad_s: float
-) -> tuple[StateSpace, tuple[float, ...]]:
-    """``G`` without its unstable Maxwell-artefact poles, and those poles (rad/s).
-
-    An unstable pole beyond :data:`ARTEFACT_POLE_FACTOR` times the fastest
-    identified mode is replaced by its steady state (module docstring); other
-    poles are left as they are.
-    """
-    p_all = G.poles()
-    artefact = (p_all.real > 0.0) & (np.abs(p_all) > ARTEFACT_POLE_FACTOR * fastest_mode_rad_s)
-    if not np.any(artefact):
-        return G, ()
-    poles = tuple(float(p.real) for p in np.sort_complex(p_all[artefact]))
-    return residualize(G, artefact), poles
-
-
-ARTEFACT_POLE_FACTOR = 100.0
-"""An unstable real pole of G beyond this multiple of the fastest identified mode
-(|p_k| of the fit) is a Maxwell artefact of the static compliance and is residualised."""
-
 CHECK_BAND_HZ = (0.1, 100.0)
 """Where :func:`check_reduction` measures G_red against the full-order G_ii (Figure 11's band)."""
 REDUCTION_ERROR_LIMIT = 0.08
@@ -162,10 +141,6 @@ DOMINANCE = 0.05
 """A pole pair is *dominant* when its own peak ``|r/(j w - p) + conj|`` at ``w = |p|`` is at
 least this fraction of max |G_ii|: a pair below it cannot move |G| by a tenth of the peak on
 its own, so its frequency is not a claim about a mode of the car."""
-"""The band of the frequency-limited reduction (:func:`gqcar.lti.band_limited.band_reduce`)."""
-DEFAULT_REDUCTION_BAND_HZ: tuple[float, float] | None = DEFAULT_BAND_HZ
-""":func:`build`'s default ``band_hz`` (None: the paper's plain balanced reduction); chosen on
-the sweep of ``benchmarks/bench_warnings.py`` (docs/warnings.md)."""
 RECOMMEND_MAX_ORDER = 14
 """The highest order :func:`order_advice` tries."""
 HOP_WARN_RATIO = 1.2

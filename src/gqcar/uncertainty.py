@@ -81,6 +81,9 @@ from expfit import in_numerics
 from gqcar.corners import CORNERS, corner_index
 from gqcar.errors import InputError
 from gqcar.hop import full_order_wheel_hop_mode
+from gqcar.lti.band_limited import DEFAULT_REDUCTION_BAND_HZ
+from gqcar.lti.modes import HOP_BAND_HZ
+from gqcar.lti.residualize import residualize_maxwell_artefacts
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 
@@ -1087,7 +1090,6 @@ def propagate(
     Returns:
         :class:`Uncertainty`.
     """
-    from gqcar.build import DEFAULT_REDUCTION_BAND_HZ, HOP_BAND_HZ
 
     if isinstance(band_hz, str):
         if band_hz != "build":
@@ -1233,7 +1235,6 @@ def negligible_static(theta: np.ndarray, n_pairs: int) -> bool:
 def reduced_model(theta, n_pairs, car, i, order, method, proper, band_hz=None):
     """G_red of G_ii for parameters ``theta`` (numpy StateSpace), as :func:`gqcar.build.build`:
     :func:`gqcar.chain.ground_to_body` of the body block, element (i, i), ``balred``."""
-    from gqcar.build import residualize_maxwell_artefacts
     from gqcar.chain import ground_to_body
     from gqcar.lti.reduction import balred
 

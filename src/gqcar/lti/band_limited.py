@@ -41,6 +41,7 @@ from gqcar.lti.reduction import minimal_realisation, psd_factor
 from gqcar.lti.statespace import StateSpace
 
 __all__ = [
+    "DEFAULT_REDUCTION_BAND_HZ",
     "DEFAULT_BAND_HZ",
     "BandOrderError",
     "BandReduction",
@@ -53,6 +54,10 @@ __all__ = [
 ]
 
 DEFAULT_BAND_HZ = (0.5, 20.0)
+"""The band (Hz) of a frequency-limited reduction and of its error measures, by default."""
+DEFAULT_REDUCTION_BAND_HZ: tuple[float, float] | None = DEFAULT_BAND_HZ
+""":func:`gqcar.build.build`'s default ``band_hz`` (None: the paper's plain balanced
+reduction); chosen on the sweep of ``benchmarks/bench_warnings.py`` (docs/warnings.md)."""
 HOP_TOLERANCE = 0.05
 """A reduced pole pair within this relative distance of the full-order hop keeps the hop."""
 BAND_TOLERANCE = 0.05

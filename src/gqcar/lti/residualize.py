@@ -33,7 +33,7 @@ import scipy.linalg
 
 from gqcar.lti.statespace import StateSpace
 
-__all__ = ["residualize"]
+__all__ = ["ARTEFACT_POLE_FACTOR", "residualize", "residualize_maxwell_artefacts"]
 
 
 def residualize(sys: StateSpace, select: np.ndarray) -> StateSpace:
@@ -78,3 +78,25 @@ def residualize(sys: StateSpace, select: np.ndarray) -> StateSpace:
     C_fast = C2 - C1 @ X
     D = sys.D - C_fast @ np.linalg.solve(T22, B2)
     return StateSpace(T11, B1 + X @ B2, C1, D)
+
+
+def residualize_maxwell_artefacts(
+    G: StateSpace, fastest_mode_rad_s: float
+) -> tuple[StateSpace, tuple[float, ...]]:
+    """``G`` without its unstable Maxwell-artefact poles, and those poles (rad/s).
+
+    An unstable pole beyond :data:`ARTEFACT_POLE_FACTOR` times the fastest
+    identified mode is replaced by its steady state (module docstring); other
+    poles are left as they are.
+    """
+    p_all = G.poles()
+    artefact = (p_all.real > 0.0) & (np.abs(p_all) > ARTEFACT_POLE_FACTOR * fastest_mode_rad_s)
+    if not np.any(artefact):
+        return G, ()
+    poles = tuple(float(p.real) for p in np.sort_complex(p_all[artefact]))
+    return residualize(G, artefact), poles
+
+
+ARTEFACT_POLE_FACTOR = 100.0
+"""An unstable real pole of G beyond this multiple of the fastest identified mode
+(|p_k| of the fit) is a Maxwell artefact of the static compliance and is residualised."""
