@@ -127,12 +127,18 @@ def test_reciprocity_makes_model_symmetric(fox_j3):
     assert fox_j3.channel("RR", "FL") == 12
 
 
-def test_half_equals_four_tests(fox, fox_j3):
+def test_half_equals_four_tests(fox, fox_j3, ref_modes):
+    """FL+RL (section 9) against the four tests at j = 3.  Both are truncated models of
+    data with more modes; with rank-one residues the half set's body modes are 0.25 % /
+    0.009 % off the reference vehicle's (the free residues' 0.65 % / 0.07 %), the four
+    tests' 0.03 %: each is checked against the reference, at twice those figures."""
     half = StepTests((fox["FL"], fox["RL"]))
     h = fit_step_tests(half, 3, constraints=False)
-    assert h.constraints["lateral_symmetry"]
-    np.testing.assert_allclose(h.fit.sigma, fox_j3.fit.sigma, rtol=2e-3)
-    np.testing.assert_allclose(h.fit.omega, fox_j3.fit.omega, rtol=1e-3)
+    assert h.constraints["lateral_symmetry"] and h.constraints["residues"] == "rank_one"
+    es, ew = _rel(h, ref_modes)
+    assert np.all(es < 5e-3) and np.all(ew < 2e-4), (es, ew)
+    es4, ew4 = _rel(fox_j3, ref_modes)
+    assert np.all(es4 < 6e-4) and np.all(ew4 < 2e-4), (es4, ew4)
     t = np.linspace(0, 1.5, 151)
     a, b = h.model.step_response(t), fox_j3.model.step_response(t)
     assert np.max(np.abs(a - b)) < 5e-3 * np.max(np.abs(b))

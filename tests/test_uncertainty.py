@@ -173,10 +173,9 @@ def test_fisher_matches_expfit_standard_errors(car):
 
     veh = fox_like()
     tests = with_noise(veh.step_tests(corners=("FL", "RL")), displacement_noise_m=2e-5, seed=3)
-    try:  # x(0) = 0 (no residual compliance): a stable G on this car
-        idf = fit_step_tests(tests, 4, static_term=False)
-    except TypeError:  # a fit_step_tests without the option has x(0) = 0 anyway
-        idf = fit_step_tests(tests, 4)
+    # x(0) = 0 (no residual compliance): a stable G on this car; free residues, the
+    # structure fisher_covariance linearises (rank-one residues have fewer parameters)
+    idf = fit_step_tests(tests, 4, static_term=False, residues="free")
     mc = U.model_covariance(idf, source="fisher")
     s_se, w_se = mc.sigma_omega_std()
     # identical in exact arithmetic (Golub & Pereyra 1973); the residual variance uses
@@ -220,7 +219,11 @@ def _refit_draws(n_draws: int, noise_m: float, seed: int):
     user = fit_step_tests(with_noise(clean, displacement_noise_m=noise_m, seed=seed), 4)
     labels = [f"{e}->{p}" for e in U.CORNERS for p in U.CORNERS]
     assert list(user.channel_labels) == labels  # the channel order rebuilt below
-    opts = {k: v for k, v in user.fit.constraints.items() if k != "zero_initial_displacement"}
+    # the user fit's model: its ties, static term and residue model (rank one, with the
+    # channels' points), refitted the way expfit.fit fits it
+    c = user.fit.constraints
+    keys = ("static_term", "zero_initial_velocity", "tie_groups", "residues", "points")
+    opts = {k: c[k] for k in keys if k in c}
     t = next(iter(clean)).time_s
     models = []
     for d in range(n_draws):
@@ -392,7 +395,8 @@ def test_reduced_hop_nonlinear_silent_on_a_noise_free_fit(car):
     from gqcar.io.steptest_csv import read_step_tests
 
     data = Path(__file__).parents[1] / "data" / "fox"
-    idf = fit_step_tests(read_step_tests(data), 5, constraints=True)
+    # the free-residue fit: the case the flag was made for (a near-exact fit)
+    idf = fit_step_tests(read_step_tests(data), 5, constraints=True, residues="free")
     cov = U.model_covariance(idf)
     # the plain balred's round-off (its Cholesky-type gramian factors, gqcar.lti.reduction)
     f = np.geomspace(0.5, 40.0, 30)

@@ -23,7 +23,8 @@ JAX runs in float64 on the CPU inside the package only (see
 
 Layout (imports point one way): ``basis``/``stepbasis`` -> ``problem`` ->
 ``projection`` -> ``solver`` -> ``diagnostics`` -> ``fixed_order`` -> ``order``
--> ``api`` (:func:`fit`); ``refit`` beside ``order``; ``status`` and
+-> ``rank_one`` (the rank-one residue refinement) -> ``api`` (:func:`fit`);
+``refit`` beside ``order``; ``status`` and
 ``validate`` are leaves.
 """
 
@@ -31,10 +32,11 @@ from expfit._numerics import in_numerics, numerics
 from expfit.api import fit
 from expfit.diagnostics import residual_pairs
 from expfit.estimate import InitialEstimate, initial_estimate
+from expfit.rank_one import refine_rank_one
 from expfit.refit import BatchRefit, GradientRefit, refit, refit_batch
 from expfit.result import FitResult, order_selection_lines
 from expfit.solver import LevenbergMarquardt
-from expfit.status import FitFlag, ResidualPairs, SolverStatus
+from expfit.status import FitFlag, ResidualPairs, ResidueModel, SolverStatus
 from expfit.stepbasis import residues_from_step_coefficients, step_basis, step_coefficients
 
 __all__ = [
@@ -45,6 +47,7 @@ __all__ = [
     "InitialEstimate",
     "LevenbergMarquardt",
     "ResidualPairs",
+    "ResidueModel",
     "SolverStatus",
     "fit",
     "in_numerics",
@@ -52,6 +55,7 @@ __all__ = [
     "numerics",
     "order_selection_lines",
     "refit",
+    "refine_rank_one",
     "refit_batch",
     "residual_pairs",
     "residues_from_step_coefficients",

@@ -13,9 +13,10 @@ import numpy as np
 from expfit._numerics import in_numerics
 from expfit.fixed_order import fit_blocks
 from expfit.order import select_order
+from expfit.rank_one import check_points, refine_rank_one
 from expfit.result import FitResult
 from expfit.solver import LevenbergMarquardt
-from expfit.status import ResidualPairs
+from expfit.status import ResidualPairs, ResidueModel
 from expfit.validate import as_blocks, check_inputs, check_tie_groups
 
 
@@ -34,6 +35,8 @@ def fit(
     solver: LevenbergMarquardt = LevenbergMarquardt(),
     max_pairs: int = 8,
     residual_pairs: ResidualPairs | str = ResidualPairs.REJECT,
+    residues: ResidueModel | str = ResidueModel.FREE,
+    points: Sequence[Sequence[int]] | None = None,
 ) -> FitResult:
     """Fit one set of poles shared by all channels to step or input responses (eq. 1-5).
 
@@ -76,6 +79,14 @@ def fit(
             omega ~ pi/T or a decay beyond the sampling, the sampled trace of
             modes above the band (see :mod:`expfit.order`).  Default: rejected,
             like every pair at a bound.  Ignored at a fixed order.
+        residues: :class:`ResidueModel` (or ``"free"``, ``"rank_one"``).
+            ``"rank_one"``: after the free fit (whose order ``"auto"`` chooses),
+            refit with a symmetric rank-one residue matrix per pair over
+            ``points`` (:mod:`expfit.rank_one`; residual pairs stay free);
+            where the data reject it, the free fit is returned, flagged
+            :attr:`FitFlag.RANK_ONE_REJECTED`.
+        points: for ``residues="rank_one"``: ``(response point, input point)``
+            of every channel, points numbered 0..P-1.
 
     Returns:
         :class:`FitResult` with ``.sigma`` and ``.omega`` ordered by omega.  A
@@ -108,7 +119,19 @@ def fit(
             "x(0) = 0 holds by construction)"
         )
     residual_pairs = ResidualPairs.parse(residual_pairs)
+    residues = ResidueModel.parse(residues)
+    if residues is ResidueModel.RANK_ONE and points is None:
+        raise ValueError(
+            "residues='rank_one' needs points=[(response point, input point), ...], one per channel"
+        )
+    if residues is ResidueModel.RANK_ONE and zero_initial_velocity:
+        raise ValueError(
+            "residues='rank_one' with zero_initial_velocity=True is not supported (the "
+            "constraint is not linear in the mode shapes); drop one of them"
+        )
     blocks = as_blocks(t, Y, uniform=initial is None)
+    if points is not None:
+        points = check_points(points, sum(Yb.shape[0] for _, Yb in blocks))
     inputs = check_inputs(blocks, inputs)
     tie_groups = check_tie_groups(blocks, tie_groups)
     options = dict(
@@ -119,5 +142,9 @@ def fit(
         solver=solver,
     )
     if isinstance(n_pairs, str):
-        return select_order(blocks, max_pairs=max_pairs, residual_pairs=residual_pairs, **options)
-    return fit_blocks(blocks, int(n_pairs), initial=initial, **options)
+        free = select_order(blocks, max_pairs=max_pairs, residual_pairs=residual_pairs, **options)
+    else:
+        free = fit_blocks(blocks, int(n_pairs), initial=initial, **options)
+    if residues is ResidueModel.FREE:
+        return free
+    return refine_rank_one(free, points)

@@ -18,9 +18,10 @@ hold), for which the response is exact:
 (variation of constants over one step with u(t) = u[n] (1 - s/h) + u[n+1] s/h).
 phi1 and phi2 are evaluated without cancellation: by their Taylor series for
 |z| < 1/2 and from a cancellation-free complex expm1 otherwise.  The
-recursion is an affine map per step; it is evaluated by
-``jax.lax.associative_scan`` (log-depth, differentiable), once per block and
-evaluation, for every channel of the block.
+recursion is evaluated by ``jax.lax.scan`` (sequential, differentiable), once
+per block and evaluation, for every channel of the block.  A log-depth
+``jax.lax.associative_scan`` runs no faster on the CPU at these sizes, and its
+unrolled levels made XLA compile a measured-input fit several times longer.
 
 Real basis columns per block: ``[Re g_1, Im g_1, ..., Re g_j, Im g_j, (u)]``;
 the linear coefficients ``[a_1, b_1, ..., a_j, b_j, (d)]`` give
@@ -127,12 +128,12 @@ def foh_response(tau: Array, u: Array, poles: Array) -> Array:
     E = jnp.exp(z)
     b = h * (phi1 - phi2) * u[:-1, None] + h * phi2 * u[1:, None]  # (n-1, j)
 
-    def combine(first, second):
-        e1, b1 = first
-        e2, b2 = second
-        return e2 * e1, e2 * b1 + b2
+    def step(g, eb):
+        e, bb = eb
+        g = e * g + bb
+        return g, g
 
-    _, g = jax.lax.associative_scan(combine, (E, b), axis=0)
+    _, g = jax.lax.scan(step, jnp.zeros(poles.shape[0], b.dtype), (E, b))
     return jnp.concatenate([jnp.zeros((1, poles.shape[0]), g.dtype), g], axis=0)
 
 

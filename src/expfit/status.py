@@ -83,6 +83,11 @@ class FitFlag(enum.Enum):
     COINCIDENT_PAIRS = "coincident_pairs", True, "two coinciding pairs"
     POOR_FIT = "poor_fit", False, "a channel fits poorly"
     START_PADDED = "start_padded", False, "the initial estimate found fewer pairs than asked"
+    RANK_ONE_REJECTED = (
+        "rank_one_rejected",
+        False,
+        "rank-one residues were asked for, but the data reject them: free residues kept",
+    )
 
     disqualifying: bool
     summary: str
@@ -120,4 +125,30 @@ class ResidualPairs(enum.Enum):
             raise ValueError(
                 f"residual_pairs must be one of {', '.join(repr(m.value) for m in cls)}, "
                 f"got {value!r}"
+            ) from None
+
+
+class ResidueModel(enum.Enum):
+    """How the residues of a pair are shared over channels (:mod:`expfit.rank_one`).
+
+    ``FREE``: every coefficient row its own residue (eq. 4-5, linear, eliminated
+    by variable projection).  ``RANK_ONE``: per pair a symmetric rank-one residue
+    matrix over the channels' (response, input) points, ``psi_k[o] psi_k[i]``:
+    the modal model of a reciprocal system with collocated inputs and distinct
+    poles.
+    """
+
+    FREE = "free"
+    RANK_ONE = "rank_one"
+
+    @classmethod
+    def parse(cls, value: object) -> ResidueModel:
+        """From a member or its value (``"free"``, ``"rank_one"``)."""
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(value)
+        except ValueError:
+            raise ValueError(
+                f"residues must be one of {', '.join(repr(m.value) for m in cls)}, got {value!r}"
             ) from None

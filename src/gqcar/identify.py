@@ -43,6 +43,14 @@ Terms and ties:
   (FL test, point RL) with (RL test, point FL) and (FL test, point RR) with
   (RL test, point FR); the 4x4 model follows by mirroring.
 
+* **rank-one residues** (``residues="rank_one"``, the default with reciprocity):
+  per mode the residues of all channels are ``psi_k[p] psi_k[e]``, one complex
+  mode shape per mode, the modal model of a reciprocal structure with distinct
+  poles (:mod:`expfit.rank_one`); 8 real numbers per mode on four tests instead
+  of 20, so the poles are not pulled by fitting noise.  The order is chosen
+  with free residues, residual pairs keep them, and where the data reject
+  rank one the free fit is kept (``FitFlag.RANK_ONE_REJECTED``, a note).
+
 ``constraints=False`` drops x'(0) = 0 and x(0) = 0 (the static term stays);
 ``reciprocity=False`` fits each recorded channel on its own coefficients.
 ``gqcar fit --no-constraints`` is both: every recorded channel on its own
@@ -72,7 +80,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import expfit
-from expfit import FitResult, ResidualPairs, residual_pairs
+from expfit import FitFlag, FitResult, ResidualPairs, ResidueModel, residual_pairs
 from expfit.result import order_selection_lines
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
@@ -86,6 +94,7 @@ __all__ = [
     "SETTLED_FORCE_MODELS",
     "Identified",
     "LOW_ORDER_CONSTRAINED",
+    "RESIDUE_MODELS",
     "fit_step_tests",
 ]
 
@@ -95,6 +104,11 @@ DEFAULT_ZERO_INITIAL_VELOCITY = False
 
 LOW_ORDER_CONSTRAINED = 3
 """A fit with x'(0) = 0 or x(0) = 0 and at most this many pairs gets the truncation note."""
+
+RESIDUE_MODELS = tuple(m.value for m in ResidueModel)
+"""``fit_step_tests(residues=...)``, ``gqcar fit --residues``: ``"rank_one"`` (the default
+with reciprocity: per mode the residues of all channels are psi psi^T of one mode shape,
+:mod:`expfit.rank_one`) or ``"free"`` (every coefficient row its own residue)."""
 
 _MIRROR = {"FL": "FR", "FR": "FL", "RL": "RR", "RR": "RL"}
 
@@ -152,6 +166,8 @@ class Identified:
             cons.append("reciprocity")
         if c.get("lateral_symmetry"):
             cons.append("lateral symmetry")
+        if c.get("residues") == ResidueModel.RANK_ONE.value:
+            cons.append("rank-one residues (psi psi^T per mode)")
         grids = sorted({(t.dt_s, t.time_s.size) for t in self.tests})
         lines = [
             f"gqcar fit: {len(self.tests)} test(s) ({', '.join(self.tests.excited)}), "
@@ -393,6 +409,7 @@ def fit_step_tests(
     lateral_symmetry: bool | None = None,
     max_pairs: int = 8,
     settled_force: str = "trend",
+    residues: str | None = None,
 ) -> Identified:
     """Fit shared poles, residues and a residual compliance to step tests (eq. 1-5, 11).
 
@@ -421,6 +438,13 @@ def fit_step_tests(
             :func:`~gqcar.steptests.line_start` on, where the residual about the line is
             white): ``"trend"`` (default) its least-squares straight line, the reader's sag
             model; ``"samples"`` the recorded samples (:data:`SETTLED_FORCE_MODELS`).
+        residues: ``"rank_one"`` (the default where reciprocity holds and x'(0) is
+            free): each mode's residues over the channels (test e, point p) are
+            ``psi_k[p] psi_k[e]``, one complex mode shape per mode (the modal
+            model of a reciprocal structure, :mod:`expfit.rank_one`); residual pairs
+            keep free residues; where the data reject rank one the free fit is kept
+            and a note says so.  ``"free"``: every coefficient row its own residues
+            (the default with ``reciprocity=False`` or x'(0) = 0).
 
     Returns:
         :class:`Identified`.
@@ -460,6 +484,15 @@ def fit_step_tests(
         raise InputError(
             f"tests for {', '.join(excited)} given; need all four ({', '.join(CORNERS)}) "
             "or only FL and RL"
+        )
+    if residues is None:
+        residues = "rank_one" if reciprocity and not zv else "free"
+    if residues not in RESIDUE_MODELS:
+        raise InputError(f"residues must be one of {', '.join(RESIDUE_MODELS)}, got {residues!r}")
+    if residues == "rank_one" and (zv or not reciprocity):
+        raise InputError(
+            "residues='rank_one' needs reciprocity and a free x'(0) (psi psi^T is "
+            "symmetric, and x'(0) = 0 is not linear in psi); use residues='free'"
         )
     if lateral_symmetry is None:
         lateral_symmetry = half
@@ -509,6 +542,10 @@ def fit_step_tests(
     tie_groups = _merge_groups(ties)
 
     single = len(t_blocks) == 1
+    # channel (test e, point p): the response at p to the force at e
+    points = [None] * len(labels)
+    for (e, p), c in chan.items():
+        points[c] = (CORNERS.index(p), CORNERS.index(e))
 
     result = expfit.fit(
         t_blocks[0] if single else t_blocks,
@@ -520,6 +557,8 @@ def fit_step_tests(
         tie_groups=tie_groups,
         max_pairs=max_pairs,
         residual_pairs=ResidualPairs.ADMIT,
+        residues=residues,
+        points=points,
     )
 
     r = np.asarray(result.residues, complex)  # (m, j) per newton
@@ -569,6 +608,12 @@ def fit_step_tests(
             "above the band (omega at 0 or pi/T, or a decay faster than the sampling); kept "
             "in H, not modes of the band: the bound warnings about them are expected"
         )
+    if FitFlag.RANK_ONE_REJECTED in result.flags:
+        why = result.info.get("rank_one_rejected", {}).get("reason", "")
+        notes.append(
+            f"rank-one residues asked for, free residues kept: {why}; "
+            "the free fit carries more parameters (noisier residues)"
+        )
     if input == "measured" and not any_measured:
         notes.append("every force is an ideal step (constant within its noise): fitted as steps")
     if unresolved:
@@ -593,6 +638,8 @@ def fit_step_tests(
         "zero_initial_velocity": zv,
         "reciprocity": bool(reciprocity),
         "lateral_symmetry": bool(lateral_symmetry),
+        "residues": result.constraints.get("residues", ResidueModel.FREE.value),
+        "residues_requested": residues,
         "tie_groups": [[labels[c] for c in g] for g in tie_groups],
     }
     return Identified(

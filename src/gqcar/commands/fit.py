@@ -1,14 +1,17 @@
 """``gqcar fit``: step-test CSV files -> MODEL.json (``docs/formats.md``).
 
     gqcar fit CSV... [--pairs N|auto] [--input measured|step] [--trigger auto|SECONDS]
-              [--no-constraints] [--max-pairs N] -o MODEL.json [--plot FILE.png]
+              [--no-constraints] [--residues rank_one|free] [--max-pairs N]
+              -o MODEL.json [--plot FILE.png]
 
 Reads the step tests (step-test CSV format), fits the shared-pole model to the
 recorded force histories with :func:`gqcar.identify.fit_step_tests`, prints the
 reader's notes and the readable table, and writes MODEL.json atomically, only on
 success.  Default: automatic order, the measured force as the input (an ideal
 step where the force is one), a residual compliance for the modes above the
-band, reciprocity (and lateral symmetry for FL+RL only), x'(0) free.
+band, reciprocity (and lateral symmetry for FL+RL only), x'(0) free, and
+rank-one residues (one complex mode shape per mode, ``--residues free`` for a
+residue per channel; kept free where the data reject rank one).
 ``--input step`` takes every force as an ideal step of its nominal size (the
 paper's eq. 1).  ``--no-constraints`` fits every recorded channel on its own
 coefficients (no reciprocity ties, no x'(0) = 0; the poles stay shared): a
@@ -63,6 +66,12 @@ def add_parser(subparsers) -> None:
         help="no reciprocity ties and no x'(0)=0: every recorded channel on its own "
         "coefficients (poles shared; lateral symmetry kept for FL+RL)",
     )
+    p.add_argument(
+        "--residues",
+        default=None,
+        help="rank_one (default with reciprocity: one complex mode shape per mode, "
+        "residues psi psi^T) or free (every channel its own residues)",
+    )
     p.add_argument("--max-pairs", type=int, default=8, help="largest order tried by auto (8)")
     p.add_argument("-o", "--output", required=True, help="MODEL.json to write")
     p.add_argument("--plot", default=None, help="draw data and fit (Figure 5) to FILE.png")
@@ -76,6 +85,13 @@ def run(args) -> int:
     input_model = args.input.strip().lower()
     if input_model not in INPUT_MODELS:
         raise InputError(f"--input: expected one of {', '.join(INPUT_MODELS)}, got {args.input!r}")
+    residues = None if args.residues is None else args.residues.strip().lower()
+    if residues is not None and residues not in ("rank_one", "free"):
+        raise InputError(f"--residues: expected rank_one or free, got {args.residues!r}")
+    if residues == "rank_one" and args.no_constraints:
+        raise InputError(
+            "--residues rank_one needs reciprocity, which --no-constraints drops; give one of them"
+        )
     out = Path(args.output)
     if out.is_dir():
         raise InputError(f"{out}: is a directory, expected the MODEL.json file to write")
@@ -106,6 +122,7 @@ def run(args) -> int:
             constraints=not args.no_constraints,
             reciprocity=not args.no_constraints,
             max_pairs=args.max_pairs,
+            residues=residues,
         )
     except InputError:
         raise

@@ -1,0 +1,200 @@
+"""Rank-one residues (expfit.rank_one) against an exactly known reciprocal system.
+
+The reference is a 3-DOF mass-spring-damper with non-proportional damping,
+solved directly: its step responses from the state-space eigendecomposition,
+its residue matrices ``(C v_k)(w_k^T B)`` (rank one and symmetric by
+reciprocity, not by construction of the fit).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import expfit
+from expfit import FitFlag, ResidueModel
+
+N_POINTS = 3
+DT = 0.01
+N_SAMPLES = 300
+
+
+def _system(asymmetry: float = 0.0):
+    """Poles (upper half plane) and residue matrices (k, out, in) of M x'' + C x' + K x = f."""
+    M = np.diag([1.0, 1.4, 0.8])
+    K = np.array([[900.0, -300.0, 0.0], [-300.0, 1100.0, -400.0], [0.0, -400.0, 700.0]])
+    Cd = np.array([[6.0, -2.0, 0.0], [-2.0, 3.0, -0.5], [0.0, -0.5, 4.0]])
+    Minv = np.linalg.inv(M)
+    A = np.block([[np.zeros((3, 3)), np.eye(3)], [-Minv @ K, -Minv @ Cd]])
+    B = np.vstack([np.zeros((3, 3)), Minv])
+    C = np.hstack([np.eye(3), np.zeros((3, 3))])
+    B = B @ (np.eye(3) + asymmetry * np.array([[0, 1, 0], [0, 0, 0], [0, 0, 0]]))
+    lam, V = np.linalg.eig(A)
+    W = np.linalg.solve(V, B)  # rows w_k^T B
+    up = lam.imag > 0
+    order = np.argsort(lam[up].imag)
+    poles = lam[up][order]
+    R = np.einsum("ok,ki->koi", C @ V[:, up][:, order], W[up][order])
+    return poles, R
+
+
+def _step_responses(poles, R, noise=0.0, seed=0):
+    """Channels c = 3 i + o (response o to a unit step at i) on one grid, exact."""
+    t = DT * np.arange(N_SAMPLES)
+    g = (np.exp(np.outer(t, poles)) - 1.0) / poles  # (n, k)
+    Y = np.empty((N_POINTS * N_POINTS, t.size))
+    points = []
+    for i in range(N_POINTS):
+        for o in range(N_POINTS):
+            Y[N_POINTS * i + o] = 2.0 * np.real(g @ R[:, o, i])
+            points.append((o, i))
+    if noise:
+        Y = Y + noise * np.max(np.abs(Y)) * np.random.default_rng(seed).standard_normal(Y.shape)
+    return t, Y, points
+
+
+def _fit(t, Y, points, residues="rank_one", **kw):
+    return expfit.fit(t, Y, n_pairs=3, residues=residues, points=points, **kw)
+
+
+def test_noise_free_recovers_poles_and_rank_one_residues():
+    poles, R = _system()
+    t, Y, points = _step_responses(poles, R)
+    fit = _fit(t, Y, points)
+    assert fit.constraints["residues"] == "rank_one"
+    assert FitFlag.RANK_ONE_REJECTED not in fit.flags
+    np.testing.assert_allclose(fit.poles, poles, rtol=1e-8)
+    for c, (o, i) in enumerate(points):
+        np.testing.assert_allclose(fit.residues[c], R[:, o, i], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(fit.static, 0.0, atol=1e-9 * np.max(np.abs(Y)))
+
+
+def test_noisy_rank_one_beats_free_residues_over_seeds():
+    """Fewer parameters for the same poles (the constrained maximum-likelihood estimate):
+    on this 9-channel system the rms pole error of rank one is 1.44x smaller than that of
+    free residues over these 12 seeds (per seed 0.94-2.0x); asserted at 1.25x."""
+    poles, R = _system()
+    err = {"rank_one": [], "free": []}
+    for seed in range(12):
+        t, Y, points = _step_responses(poles, R, noise=2e-3, seed=seed)
+        for kind in err:
+            fit = _fit(t, Y, points, residues=kind)
+            err[kind].append(np.abs(fit.poles / poles - 1.0))
+    rms = {k: np.sqrt(np.mean(np.square(v))) for k, v in err.items()}
+    assert rms["rank_one"] < rms["free"] / 1.25, rms
+
+
+def test_standard_errors_match_monte_carlo_spread():
+    """Linearised SEs of sigma, omega against the spread over 40 noise seeds (rtol 0.4:
+    the SD of 40 draws is known to ~11 %, so 0.4 is about 3.5 of its sigmas)."""
+    poles, R = _system()
+    draws, ses = [], []
+    for seed in range(40):
+        t, Y, points = _step_responses(poles, R, noise=2e-3, seed=100 + seed)
+        fit = _fit(t, Y, points)
+        assert fit.constraints["residues"] == "rank_one"
+        draws.append(np.concatenate([fit.sigma, fit.omega]))
+        ses.append(np.concatenate([fit.sigma_se, fit.omega_se]))
+    spread = np.std(np.array(draws), axis=0, ddof=1)
+    np.testing.assert_allclose(np.median(ses, axis=0) / spread, 1.0, rtol=0.4)
+
+
+def test_covariance_full_maps_psi_to_symmetric_residues():
+    """Reciprocal channels (o, i) and (i, o) share one residue: their variances agree and
+    they are fully correlated (the same parameters), which free residues never are."""
+    poles, R = _system()
+    t, Y, points = _step_responses(poles, R, noise=2e-3, seed=3)
+    fit = _fit(t, Y, points)
+    cov = fit.covariance_full
+    j, q = fit.n_pairs, 2 * fit.n_pairs + 1
+    a, b = points.index((0, 1)), points.index((1, 0))
+    ia, ib = 2 * j + a * q, 2 * j + b * q  # Re r_{c,1}
+    np.testing.assert_allclose(fit.residues[a], fit.residues[b], rtol=1e-12)
+    assert cov[ia, ia] > 0
+    np.testing.assert_allclose(cov[ia, ib] / np.sqrt(cov[ia, ia] * cov[ib, ib]), 1.0, rtol=1e-8)
+
+
+def test_non_reciprocal_data_are_rejected_and_the_free_fit_kept():
+    """A 5 % non-reciprocity (H_01 != H_10) cannot be psi psi^T: the refinement is
+    rejected by the likelihood ratio and the materiality bound, the free fit returned."""
+    poles, R = _system(asymmetry=0.05)
+    t, Y, points = _step_responses(poles, R, noise=1e-3, seed=1)
+    fit = _fit(t, Y, points)
+    free = _fit(t, Y, points, residues="free")
+    assert FitFlag.RANK_ONE_REJECTED in fit.flags
+    assert not FitFlag.RANK_ONE_REJECTED.disqualifying
+    assert fit.info["rank_one_rejected"]["excess_rms"] > expfit.rank_one.REJECT_EXCESS_RMS
+    np.testing.assert_array_equal(fit.sigma, free.sigma)
+    assert any("free residues kept" in w for w in fit.warnings)
+
+
+def test_partial_inputs_complete_the_mode_shapes():
+    """Inputs at points 0 and 1 only (6 channels): psi is still determined; the unseen
+    entry R[2, 2] = psi_2^2 follows and matches the system's."""
+    poles, R = _system()
+    t, Y, points = _step_responses(poles, R)
+    keep = [c for c, (_, i) in enumerate(points) if i < 2]
+    fit = expfit.fit(t, Y[keep], n_pairs=3, residues="rank_one", points=[points[c] for c in keep])
+    np.testing.assert_allclose(fit.poles, poles, rtol=1e-8)
+    psi_sq = fit.residues[keep.index(points.index((2, 0)))] ** 2 / fit.residues[0]
+    np.testing.assert_allclose(psi_sq, R[:, 2, 2], rtol=1e-6)
+
+
+def test_measured_input_path_is_exact():
+    """A ramped force (first-order hold exact for a piecewise-linear input), one block
+    per input: the rank-one fit recovers the poles of the noise-free responses."""
+    poles, R = _system()
+    t = DT * np.arange(N_SAMPLES)
+    u = np.clip(t / 0.05, 0.0, 1.0)  # a 50 ms ramp, linear between samples
+    # exact FOH response of 1/(s - p) to u: integrate the ramp analytically
+    t_r = 0.05
+
+    def ramp_response(p):
+        def h(tt):  # response to the ramp t/t_r starting at 0
+            tt = np.maximum(tt, 0.0)
+            return ((np.exp(p * tt) - 1.0) / p - tt) / (p * t_r)
+
+        return h(t) - h(t - t_r)
+
+    g = np.stack([ramp_response(p) for p in poles], axis=1)
+    blocks, points = [], []
+    for i in range(N_POINTS):
+        blocks.append(np.stack([2.0 * np.real(g @ R[:, o, i]) for o in range(N_POINTS)]))
+        points += [(o, i) for o in range(N_POINTS)]
+    start = (-poles.real * 1.02, poles.imag * 0.99)  # the rank-one stage is under test here
+    fit = expfit.fit(
+        [t] * N_POINTS,
+        blocks,
+        n_pairs=3,
+        inputs=[u] * N_POINTS,
+        residues="rank_one",
+        points=points,
+        initial=start,
+    )
+    assert fit.constraints["residues"] == "rank_one"
+    np.testing.assert_allclose(fit.poles, poles, rtol=1e-8)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        (dict(residues="rank_one"), "needs points"),
+        (dict(residues="rank_one", points=[(0, 0)] * 4), "4 \\(response, input\\) pairs for 9"),
+        (dict(residues="rank-1", points=None), "residues must be one of"),
+        (
+            dict(residues="rank_one", zero_initial_velocity=True, points=[(0, 0)] * 9),
+            "zero_initial_velocity=True is not supported",
+        ),
+        (dict(residues="rank_one", points=[(0, 2)] * 9), "never names point\\(s\\) \\[1\\]"),
+    ],
+)
+def test_bad_options_are_refused(kwargs, match):
+    poles, R = _system()
+    t, Y, _ = _step_responses(poles, R)
+    with pytest.raises(ValueError, match=match):
+        expfit.fit(t, Y, n_pairs=3, **kwargs)
+
+
+def test_residue_model_parses_values():
+    assert ResidueModel.parse("rank_one") is ResidueModel.RANK_ONE
+    assert ResidueModel.parse(ResidueModel.FREE) is ResidueModel.FREE
