@@ -5,9 +5,10 @@
 
 ``--mc N``: Monte Carlo over N noise seeds (0 .. N-1) of the noisy recordings (a single
 draw cannot tell a method's bias from its luck): the gqcar fit at the fixed order
-``--mc-order`` (default 4, the order the default chose on those recordings), ERA at
-the same order, and a diagnostic least-squares fit with rank-one residue matrices
-(:func:`run_varpro_rank1`, started from the gqcar fit's poles); signed relative errors
+``--mc-order`` (default 4, the order the default chose on those recordings; rank-one
+residues, the default) and with free residues, ERA at the same order, and an
+independent scipy least-squares fit with rank-one residue matrices
+(:func:`run_varpro_rank1`, started from the free fit's poles); signed relative errors
 of each body mode, their mean (with its standard error), median and rms over the
 seeds (``results_peers.json``, ``monte_carlo``).
 
@@ -336,7 +337,12 @@ def monte_carlo(names, n_seeds: int, j: int) -> dict:
     out = {}
     for name in names:
         vehicle = MC_CASES[name]()
-        errs = {"gqcar (j fixed)": [], "ERA (python-control)": [], "VarPro rank-one": []}
+        errs = {
+            "gqcar (j fixed)": [],
+            "gqcar free residues": [],
+            "ERA (python-control)": [],
+            "VarPro rank-one": [],
+        }
         times = {k: 0.0 for k in errs}
         for seed in range(n_seeds):
             tests = _recording(vehicle, 0.005, 2.0, 1e-3, seed=seed)
@@ -345,10 +351,14 @@ def monte_carlo(names, n_seeds: int, j: int) -> dict:
             times["gqcar (j fixed)"] += time.perf_counter() - t0
             errs["gqcar (j fixed)"].append(signed_body_errors(poles, vehicle))
             t0 = time.perf_counter()
+            free = fit_step_tests(tests, j, residues="free").fit.poles
+            times["gqcar free residues"] += time.perf_counter() - t0
+            errs["gqcar free residues"].append(signed_body_errors(free, vehicle))
+            t0 = time.perf_counter()
             errs["ERA (python-control)"].append(signed_body_errors(run_era(tests, j), vehicle))
             times["ERA (python-control)"] += time.perf_counter() - t0
             t0 = time.perf_counter()
-            p1 = run_varpro_rank1(tests, j, start=poles)
+            p1 = run_varpro_rank1(tests, j, start=free)
             times["VarPro rank-one"] += time.perf_counter() - t0
             errs["VarPro rank-one"].append(signed_body_errors(p1, vehicle))
             print(f"mc {name} seed {seed} done", flush=True)

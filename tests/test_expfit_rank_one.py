@@ -198,3 +198,58 @@ def test_bad_options_are_refused(kwargs, match):
 def test_residue_model_parses_values():
     assert ResidueModel.parse("rank_one") is ResidueModel.RANK_ONE
     assert ResidueModel.parse(ResidueModel.FREE) is ResidueModel.FREE
+
+
+def test_same_optimum_as_an_independent_scipy_least_squares():
+    """A second implementation of the same model: scipy's Levenberg-Marquardt over
+    (sigma, omega, psi) on y_c = d_c + sum_k Re(psi_o psi_i e^{p_k t}) (the step model
+    with a free constant, equivalent to expfit's static term for an ideal step), the
+    constants eliminated by their means.  Both must find the same maximum-likelihood poles
+    on noisy data (to the solvers' tolerances), not merely both be close to the truth."""
+    from scipy.optimize import least_squares
+
+    poles, R = _system()
+    t, Y, points = _step_responses(poles, R, noise=2e-3, seed=11)
+    fit = _fit(t, Y, points)
+    assert fit.constraints["residues"] == "rank_one"
+    scale = np.max(np.abs(Y))
+    Yc = (Y - Y.mean(axis=1, keepdims=True)) / scale
+    o_idx = np.array([p[0] for p in points])
+    i_idx = np.array([p[1] for p in points])
+    j = 3
+
+    def res(x):
+        p = -np.exp(x[:j]) + 1j * x[j : 2 * j]
+        psi = (x[2 * j : 5 * j] + 1j * x[5 * j :]).reshape(j, N_POINTS)
+        E = np.exp(np.outer(p, t))  # (k, n)
+        model = np.real(np.einsum("kc,kn->cn", psi[:, o_idx] * psi[:, i_idx], E))
+        return (Yc - (model - model.mean(axis=1, keepdims=True))).ravel()
+
+    # start: the exact poles and the exact mode shapes' Takagi factors (psi psi^T = w R,
+    # w = 2 / p for the step response's e^{pt} coefficient)
+    psi0 = []
+    for k in range(j):
+        C = 2.0 * R[k] / poles[k] / scale
+        U, S, _ = np.linalg.svd(C)
+        u = U[:, 0]
+        psi0.append(np.sqrt(S[0]) * np.exp(0.5j * np.angle(np.conj(u) @ C @ np.conj(u))) * u)
+    psi0 = np.array(psi0)
+    x0 = np.r_[np.log(-poles.real), poles.imag, psi0.real.ravel(), psi0.imag.ravel()]
+    sol = least_squares(res, x0, method="lm", xtol=1e-14, ftol=1e-14, gtol=1e-14)
+    p_scipy = -np.exp(sol.x[:j]) + 1j * sol.x[j : 2 * j]
+    p_scipy = p_scipy[np.argsort(p_scipy.imag)]
+    np.testing.assert_allclose(fit.poles, p_scipy, rtol=1e-7)
+    assert np.max(np.abs(fit.poles / poles - 1)) > 1e-5  # noisy: not the truth itself
+
+
+def test_refit_keeps_the_rank_one_model():
+    """expfit.refit of a rank-one fit on new data refines to rank one again: the same
+    result as fitting the new data from scratch (same model, same optimum)."""
+    poles, R = _system()
+    t, Y, points = _step_responses(poles, R, noise=2e-3, seed=21)
+    first = _fit(t, Y, points)
+    t, Y2, _ = _step_responses(poles, R, noise=2e-3, seed=22)
+    again = expfit.refit(first, t, Y2)
+    direct = _fit(t, Y2, points)
+    assert again.constraints["residues"] == "rank_one"
+    np.testing.assert_allclose(again.poles, direct.poles, rtol=1e-7)

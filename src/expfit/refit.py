@@ -46,9 +46,10 @@ from expfit._numerics import in_numerics
 from expfit.fixed_order import finish, make_problem, run_solver
 from expfit.problem import Problem
 from expfit.projection import cost, from_physical, to_physical
+from expfit.rank_one import refine_rank_one
 from expfit.result import FitResult
 from expfit.solver import LevenbergMarquardt, SolverReport
-from expfit.status import CONVERGED_CODES, SolverStatus
+from expfit.status import CONVERGED_CODES, ResidueModel, SolverStatus
 from expfit.validate import as_blocks, check_inputs, validate_block
 
 _FTOL, _GTOL, _CAP = (
@@ -211,7 +212,9 @@ def refit(
     ``previous.sigma, previous.omega`` and takes optax steps on the projected
     objective; returns a full :class:`FitResult` (statistics, covariance and
     flags as for :func:`expfit.fit`; ``solver["method"]`` names the
-    optimizer, ``iterations`` counts its steps).
+    optimizer, ``iterations`` counts its steps).  A rank-one ``previous``
+    (``constraints["residues"] == "rank_one"``) is refined to rank-one residues
+    again (:func:`expfit.refine_rank_one`, with its points) after the steps.
     """
     blocks = as_blocks(t, Y, uniform=False)
     inputs = check_inputs(blocks, inputs)
@@ -233,7 +236,7 @@ def refit(
         status=status,
     )
     name = type(settings.optimizer).__name__ if settings.optimizer is not None else "lbfgs"
-    return finish(
+    free = finish(
         problem,
         report,
         previous.sigma,
@@ -243,6 +246,9 @@ def refit(
         (),
         method=f"optax ({name})",
     )
+    if previous.constraints.get("residues") == ResidueModel.RANK_ONE.value:
+        return refine_rank_one(free, previous.constraints["points"])
+    return free
 
 
 def _start(previous: FitResult, problem: Problem) -> jax.Array:
@@ -286,6 +292,10 @@ def refit_batch(
       round-off;
     * ``settings`` a :class:`GradientRefit`: optax steps on the projected
       cost, as :func:`refit` takes them, on data scaled by ``Ys[0]``'s RMS.
+
+    Free residues always: the rank-one refinement of a rank-one ``previous``
+    (:mod:`expfit.rank_one`) is per fit (:func:`refit`, :func:`expfit.fit`), so the
+    batch gives the free-residue poles of every dataset.
     """
     Ys = np.asarray(Ys, dtype=float)
     if Ys.ndim != 3:
