@@ -62,7 +62,10 @@ def main(argv=None) -> int:
     t0 = time.time()
     start = fit_step_tests(clean, args.pairs).fit
     user = fit_step_tests(with_noise(clean, displacement_noise_m=noise, seed=args.seed), args.pairs)
-    opts = {k: v for k, v in user.fit.constraints.items() if k != "zero_initial_displacement"}
+    # the user fit's model (ties, static term, residue model and its points) as expfit options
+    c = user.fit.constraints
+    keys = ("static_term", "zero_initial_velocity", "tie_groups", "residues", "points")
+    opts = {k: c[k] for k in keys if k in c}
     f_hop = veh.wheel_hop_hz(car, "FL")
     grid = np.array([f_hop])
     cov = U.model_covariance(user)
