@@ -14,6 +14,9 @@ random coefficient rows (seeded) scaled to ~1e-5 m/N, plus white noise of
    on the same draws: ``scipy.optimize.minimize(method="Nelder-Mead")`` on the
    same jitted projected objective ``expfit.projection.cost(x, problem)`` in
    the same unconstrained parametrisation ``x = from_physical(sigma, omega)``.
+   Then the whole call ``expfit.fit(t, Y, 3)`` (estimate included; issue 14,
+   target 4: at most 2 ms) on 300 further fresh draws (100 with ``--quick``):
+   median and best time per call, with the load average.
 
    Nelder-Mead tolerances: Matlab ``fminsearch`` defaults (the paper's
    recipe), ``xatol = 1e-4`` on x and ``fatol = 1e-4`` on the *scaled* cost
@@ -117,7 +120,7 @@ def rel_err(sigma, omega, sigma_true, omega_true) -> float:
 # 1. 16 x 76, j = 3: LM vs Nelder-Mead
 
 
-def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
+def paper_case(repeats: int, nm_repeats: int, whole_repeats: int = 300, seed: int = 0) -> dict:
     import jax
     import jax.numpy as jnp
     import scipy.optimize
@@ -161,6 +164,19 @@ def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
         route_diff.append(rel_err(f.sigma, f.omega, g.sigma, g.omega))
     lm_med = float(np.median(lm_times))
     full_med = float(np.median(full_times))
+
+    # The whole call of issue 14's target 4, estimate included: expfit.fit(t, Y, 3) on
+    # fresh draws (the estimate's factor cache, keyed by the data, never hits), from
+    # its own generator so that the draws above are those of earlier versions.
+    whole_rng = np.random.default_rng(seed + 1000)
+    whole_draws = [noisy(Y0, whole_rng) for _ in range(whole_repeats + 1)]
+    expfit.fit(t, whole_draws[0], 3)
+    whole_times = []
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    for Y in whole_draws[1:]:
+        t0 = time.perf_counter()
+        expfit.fit(t, Y, 3)
+        whole_times.append(time.perf_counter() - t0)
 
     nm_rows = {}
     with expfit.numerics():
@@ -250,6 +266,10 @@ def paper_case(repeats: int, nm_repeats: int, seed: int = 0) -> dict:
         lm_first_call_s=first_s,
         lm_median_s=lm_med,
         lm_min_s=float(np.min(lm_times)),
+        whole_call_repeats=whole_repeats,
+        whole_call_median_s=float(np.median(whole_times)),
+        whole_call_min_s=float(np.min(whole_times)),
+        whole_call_load_1min=load,
         full_route_median_s=full_med,
         full_route_min_s=float(np.min(full_times)),
         full_over_kaufman_median=full_med / lm_med,
@@ -511,7 +531,7 @@ def main() -> None:
     if "paper" in parts:
         repeats = 20 if args.quick else 50
         nm_repeats = 5 if args.quick else 20
-        p = paper_case(repeats, nm_repeats)
+        p = paper_case(repeats, nm_repeats, whole_repeats=100 if args.quick else 300)
         results["paper_case"] = p
         print("## 16 channels x 76 samples, j = 3, from the Appendix B estimate\n")
         print(
@@ -552,9 +572,15 @@ def main() -> None:
         print(
             f"\nexpfit.fit per call after compilation: Kaufman route {ms(p['lm_median_s'])} ms "
             f"median (min {ms(p['lm_min_s'])}), full-Jacobian route {ms(p['full_route_median_s'])} "
-            f"ms: full / Kaufman = {p['full_over_kaufman_median']:.2f}x. Target (issue 14): "
-            f"<= 2 ms -> {'met' if p['lm_median_s'] <= 2e-3 else 'NOT met'} (median), "
-            f"{'met' if p['lm_min_s'] <= 2e-3 else 'NOT met'} (min)."
+            f"ms: full / Kaufman = {p['full_over_kaufman_median']:.2f}x (with initial= given)."
+        )
+        print(
+            f"\nexpfit.fit(t, Y, 3), the whole call (Appendix B estimate included), "
+            f"{p['whole_call_repeats']} fresh draws: {ms(p['whole_call_median_s'])} ms median, "
+            f"{ms(p['whole_call_min_s'])} ms at best (1-minute load average "
+            f"{p['whole_call_load_1min']:.2f} at the start). Target (issue 14): <= 2 ms -> "
+            f"{'met' if p['whole_call_median_s'] <= 2e-3 else 'NOT met'} (median), "
+            f"{'met' if p['whole_call_min_s'] <= 2e-3 else 'NOT met'} (best)."
         )
         nm0 = p["nelder_mead"]["fminsearch defaults"]
         status = "; ".join(p["lm_status"])

@@ -412,3 +412,69 @@ def test_gram_path_noise_free_keeps_exact_rank_and_poles(gram_only: None) -> Non
     est = initial_estimate(t, y, 5)
     assert est.rank == (10,)
     assert_poles(est, sigma, omega, rtol=1e-6)
+
+
+@pytest.mark.parametrize("path", ["long-record loop", "whole components"])
+def test_snapshot_factor_update_paths_match_direct_algorithm(
+    path: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Both ways of feeding the windows to the incremental QR (whole components per
+    update for short records, slices of a component for long ones) give the direct
+    algorithm's candidates to 1e-9 (the issue's bar), here on one 16-channel record."""
+    import expfit.estimate as mod
+
+    monkeypatch.setattr(mod, "_FACTOR_CACHE", {})
+    if path == "long-record loop":  # fewer rows per update than windows per component
+        monkeypatch.setattr(mod, "_QR_CHUNK_ROWS", 50)
+    t = np.arange(300) * 0.01
+    y = synth(t, SIGMA3, OMEGA3, 16, seed=21)
+    y += 1e-3 * np.std(y) * np.random.default_rng(22).normal(size=y.shape)
+    est = initial_estimate(t, y, 3)
+    ref = reference_hankel_poles(y, 0.01, 3)
+    got = candidate_poles(est)
+    assert got.shape == ref.shape
+    np.testing.assert_allclose(got, ref, rtol=1e-9)
+
+
+def test_lapack_calls_reproduce_scipy_linalg_bit_for_bit() -> None:
+    """The direct LAPACK calls (no per-call checks) return scipy.linalg's very bits:
+    the estimate is unchanged by them (same routines, same workspace)."""
+    import scipy.linalg
+
+    from expfit.estimate import _eigvals, _lstsq, _svd, _whiten
+
+    rng = np.random.default_rng(5)
+    for shape in [(37, 38), (74, 38), (16, 16), (5, 9)]:
+        a = rng.normal(size=shape)
+        for got, want in zip(_svd(a), scipy.linalg.svd(a, full_matrices=False), strict=True):
+            assert np.array_equal(got, want)
+        assert np.array_equal(_svd(a, compute_uv=False), scipy.linalg.svd(a, compute_uv=False))
+    a = rng.normal(size=(6, 6))
+    assert np.array_equal(_eigvals(a), scipy.linalg.eigvals(a))
+    q, b = rng.normal(size=(76, 9)), rng.normal(size=(76, 16))
+    assert np.array_equal(_lstsq(q, b), scipy.linalg.lstsq(q, b)[0])
+    m = rng.normal(size=(37, 38))
+    d = np.arange(37.0)
+    lower = np.zeros((2, 37))
+    lower[0] = np.sqrt((d + 2) / (d + 1))
+    lower[1, :-1] = -1.0 / lower[0, :-1]
+    assert np.array_equal(_whiten(m), scipy.linalg.solve_banded((1, 0), lower, m))
+    # and the whitening is L^-1 with L L^T = tridiag(-1, 2, -1) (an explicit Cholesky)
+    chol = np.linalg.cholesky(2 * np.eye(37) - np.eye(37, k=1) - np.eye(37, k=-1))
+    np.testing.assert_allclose(chol @ _whiten(m), m, rtol=0, atol=1e-13 * np.abs(m).max())
+
+
+@pytest.mark.parametrize("multi", [False, True])
+def test_estimate_checked_equals_initial_estimate(multi: bool) -> None:
+    """expfit.fit's entry (blocks validated once) returns initial_estimate's result."""
+    from expfit.estimate import estimate_checked
+
+    t = np.arange(120) * 0.02
+    y = synth(t, SIGMA3, OMEGA3, 6, seed=31)
+    y += 1e-3 * np.std(y) * np.random.default_rng(32).normal(size=y.shape)
+    blocks = [(t, y), (t[::2], y[:3, ::2])] if multi else [(t, y)]
+    want = initial_estimate(blocks, n_pairs=3) if multi else initial_estimate(t, y, 3)
+    got = estimate_checked(blocks, 3)
+    for name in ("sigma", "omega", "rank", "delays", "steps", "warnings"):
+        assert np.array_equal(getattr(got, name), getattr(want, name)), name
+    assert np.array_equal(got.candidates.energy_share, want.candidates.energy_share)

@@ -139,12 +139,13 @@ from typing import Literal
 import numpy as np
 import scipy.fft
 import scipy.linalg
+import scipy.linalg.lapack
 from numpy.typing import ArrayLike, NDArray
 
 from expfit.stepbasis import step_basis
 from expfit.validate import validate_block
 
-__all__ = ["Candidates", "InitialEstimate", "initial_estimate"]
+__all__ = ["Candidates", "InitialEstimate", "estimate_checked", "initial_estimate"]
 
 FloatArray = NDArray[np.float64]
 
@@ -161,6 +162,9 @@ MAX_DEFAULT_DELAYS = 400
 _MIN_MODULUS = 1e-6
 #: Eigenvalues whose angle is below this are treated as real.
 _MIN_ANGLE = 1e-10
+#: Default ``nyquist_margin`` and ``merge_tol`` of :func:`initial_estimate`.
+NYQUIST_MARGIN = 1e-3
+MERGE_TOL = 0.05
 
 
 @dataclass(frozen=True, eq=False)
@@ -236,6 +240,92 @@ class _GroupResult:
     rank: int
     delays: int
     singular_values: FloatArray
+
+
+# --------------------------------------------------------------------------- #
+# LAPACK calls
+# --------------------------------------------------------------------------- #
+# The estimate of a rig test (16 channels x 76 samples) is a handful of SVDs of
+# 40 x 40 matrices; scipy.linalg's wrappers (finiteness checks, a workspace
+# query per call) cost about as much as the arithmetic there.  These call the
+# same LAPACK routines with the same arguments and the same workspace as
+# scipy.linalg.svd (gesdd), solve_banded (gbsv) and eigvals (geev), so the
+# results are the same bits; the inputs are finite by construction (checked
+# data, and factors of it).
+
+(_DGESDD, _DGESDD_LWORK, _DGBSV, _DGEEV, _DGEEV_LWORK, _DGELSD, _DGELSD_LWORK) = (
+    scipy.linalg.lapack.get_lapack_funcs(
+        ("gesdd", "gesdd_lwork", "gbsv", "geev", "geev_lwork", "gelsd", "gelsd_lwork"),
+        dtype=np.float64,
+    )
+)
+_LWORK: dict[tuple, int] = {}
+
+
+def _lwork(key: tuple, query, *args, **kwargs) -> int:
+    """The workspace size scipy.linalg would ask LAPACK for, once per shape."""
+    lwork = _LWORK.get(key)
+    if lwork is None:
+        work, info = query(*args, **kwargs)
+        if info != 0:
+            raise ValueError(f"LAPACK workspace query failed: {info}")
+        lwork = _LWORK[key] = int(np.real(work))
+    return lwork
+
+
+def _svd(a: FloatArray, compute_uv: bool = True):
+    """``scipy.linalg.svd(a, full_matrices=False, compute_uv=...)`` (gesdd), the same bits."""
+    m, n = a.shape
+    if a.size == 0:
+        return scipy.linalg.svd(a, full_matrices=False, compute_uv=compute_uv)
+    lwork = _lwork(
+        ("gesdd", m, n, compute_uv),
+        _DGESDD_LWORK,
+        m,
+        n,
+        compute_uv=compute_uv,
+        full_matrices=False,
+    )
+    u, s, vt, info = _DGESDD(a, compute_uv=compute_uv, lwork=lwork, full_matrices=False)
+    if info > 0:
+        raise np.linalg.LinAlgError("SVD did not converge")
+    if info < 0:
+        raise ValueError(f"illegal value in argument {-info} of gesdd (non-finite data?)")
+    return (u, s, vt) if compute_uv else s
+
+
+def _eigvals(a: FloatArray) -> NDArray[np.complex128]:
+    """``scipy.linalg.eigvals(a)`` (geev without vectors), the same bits."""
+    n = a.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=np.complex128)
+    lwork = _lwork(("geev", n), _DGEEV_LWORK, n, compute_vl=0, compute_vr=0)
+    wr, wi, _, _, info = _DGEEV(a, lwork=lwork, compute_vl=0, compute_vr=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"eigenvalue computation (geev) failed: {info}")
+    return wr + _I * wi
+
+
+_I = np.array(1j, dtype=np.complex64)  # as scipy.linalg.eig forms wr + i wi
+
+
+def _lstsq(a: FloatArray, b: FloatArray) -> FloatArray:
+    """``scipy.linalg.lstsq(a, b)[0]`` (gelsd, relative cutoff eps), the same bits."""
+    m, n = a.shape
+    if m < n or a.size == 0 or b.size == 0:
+        return scipy.linalg.lstsq(a, b)[0]
+    eps = float(np.finfo(np.float64).eps)
+    key = ("gelsd", m, n, b.shape[1])
+    lwork = _LWORK.get(key)
+    if lwork is None:
+        work, iwork, info = _DGELSD_LWORK(m, n, b.shape[1], eps)
+        if info != 0:
+            raise ValueError(f"LAPACK workspace query failed: {info}")
+        lwork = _LWORK[key] = (int(np.real(work)), int(iwork))
+    x, _, _, info = _DGELSD(a, b, lwork[0], lwork[1], eps, False, False)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"least squares (gelsd) failed: {info}")
+    return x[:n]
 
 
 # --------------------------------------------------------------------------- #
@@ -319,8 +409,11 @@ def gavish_donoho_rank(
     beta = min(shape) / max(shape)
     # Cubic approximation of omega(beta) from the paper (error < 0.02).
     omega = 0.56 * beta**3 - 0.95 * beta**2 + 1.82 * beta + 1.43
-    bulk = s[min(n_signal, s.size - 1) :]
-    tau = max(omega * float(np.median(bulk)), floor * float(s[0]))
+    bulk = np.sort(s[min(n_signal, s.size - 1) :])
+    # np.median(bulk) (the same value: the middle one, or the mean of the middle two)
+    half = bulk.size // 2
+    median = float(bulk[half]) if bulk.size % 2 else float((bulk[half - 1] + bulk[half]) / 2)
+    tau = max(omega * median, floor * float(s[0]))
     return int(np.count_nonzero(s > tau))
 
 
@@ -348,14 +441,25 @@ def _whiten(m: FloatArray) -> FloatArray:
     (``L^-1 X' = (L^-1 A L) L^-1 X``), so the eigenvalues are unchanged.
     """
     d = m.shape[0]
-    # Cholesky of tridiag(-1, 2, -1) in closed form: L[i, i] = sqrt((i+2)/(i+1)).
-    i = np.arange(d, dtype=np.float64)
-    diag = np.sqrt((i + 2.0) / (i + 1.0))
-    sub = -1.0 / diag[:-1]
-    lower = np.zeros((2, d))
-    lower[0] = diag
-    lower[1, :-1] = sub
-    return scipy.linalg.solve_banded((1, 0), lower, m)
+    band = _WHITEN_BANDS.get(d)
+    if band is None:
+        # Cholesky of tridiag(-1, 2, -1) in closed form: L[i, i] = sqrt((i+2)/(i+1)).
+        i = np.arange(d, dtype=np.float64)
+        diag = np.sqrt((i + 2.0) / (i + 1.0))
+        # gbsv's band storage of L as scipy.linalg.solve_banded((1, 0), ...) lays it out:
+        # one row for the LU fill-in, the diagonal, the subdiagonal.
+        band = np.zeros((3, d))
+        band[1] = diag
+        band[2, :-1] = -1.0 / diag[:-1]
+        _WHITEN_BANDS[d] = band
+    # = scipy.linalg.solve_banded((1, 0), band[1:], m), the same bits (module note above)
+    _, _, x, info = _DGBSV(1, 0, band.copy(), m, overwrite_ab=True)
+    if info != 0:
+        raise ValueError(f"whitening solve (gbsv) failed: {info}")
+    return x
+
+
+_WHITEN_BANDS: dict[int, FloatArray] = {}
 
 
 _FACTOR_CACHE: dict[tuple, tuple[FloatArray, int, float]] = {}
@@ -464,32 +568,46 @@ def _snapshot_factor(incs: list[FloatArray], d: int) -> tuple[FloatArray, int, f
         # Left singular vectors of z from its triangular factor (z^T = Q R, so
         # z = R^T Q^T): no (m, n) right factor is ever formed.
         tri = np.linalg.qr(z.T, mode="r")
-        u, s, _ = scipy.linalg.svd(tri.T, full_matrices=False)
+        u, s, _ = _svd(tri.T)
         rot = u.T @ z  # (min(m, n-1), n-1) rows, the same W^T W
         n_big = int(np.count_nonzero(s > _GRAM_RTOL * s[0])) if s[0] > 0 else 0
         per = 2.0 * n_win * w * w  # flops of the QR of one component's windows
         n_lead = n_big if n_big * per <= _QR_BUDGET_FLOPS else int(_QR_LEAD_FLOPS // per)
         n_lead = min(n_big, max(n_lead, 1))
         r_fac = np.zeros((0, w))
-        chunk: list[FloatArray] = []
-        n_chunk = 0
-        for row in rot[:n_lead]:
-            win = np.lib.stride_tricks.sliding_window_view(row, w)
-            for a in range(0, n_win, _QR_CHUNK_ROWS):
-                chunk.append(win[a : a + _QR_CHUNK_ROWS])
-                n_chunk += chunk[-1].shape[0]
-                if n_chunk >= _QR_CHUNK_ROWS:
-                    r_fac = np.linalg.qr(np.vstack([r_fac, *chunk]), mode="r")
-                    chunk, n_chunk = [], 0
-        if chunk:
-            r_fac = np.linalg.qr(np.vstack([r_fac, *chunk]), mode="r")
+        if n_win <= _QR_CHUNK_ROWS:
+            # Whole components per update, as many as make a chunk: the same
+            # matrices as the general loop below, without a view per component.
+            per = -(-_QR_CHUNK_ROWS // n_win)
+            for c in range(0, n_lead, per):
+                win = np.lib.stride_tricks.sliding_window_view(rot[c : min(c + per, n_lead)], w, 1)
+                r_fac = np.linalg.qr(np.vstack([r_fac, win.reshape(-1, w)]), mode="r")
+        else:
+            chunk: list[FloatArray] = []
+            n_chunk = 0
+            for row in rot[:n_lead]:
+                win = np.lib.stride_tricks.sliding_window_view(row, w)
+                for a in range(0, n_win, _QR_CHUNK_ROWS):
+                    chunk.append(win[a : a + _QR_CHUNK_ROWS])
+                    n_chunk += chunk[-1].shape[0]
+                    if n_chunk >= _QR_CHUNK_ROWS:
+                        r_fac = np.linalg.qr(np.vstack([r_fac, *chunk]), mode="r")
+                        chunk, n_chunk = [], 0
+            if chunk:
+                r_fac = np.linalg.qr(np.vstack([r_fac, *chunk]), mode="r")
         parts.append(r_fac)
         if n_lead < rot.shape[0]:
             gram = _hankel_gram(rot[n_lead:], w)
             gram_trace += float(np.trace(gram))
             lam, vec = scipy.linalg.eigh(gram)
             parts.append(np.sqrt(np.clip(lam, 0.0, None))[:, None] * vec.T)
-    f_fac = np.linalg.qr(np.vstack(parts), mode="r")
+    # One triangular part (one block, no Gram): its QR is itself (every
+    # reflector is the identity), so it is not recomputed.
+    f_fac = (
+        parts[0]
+        if len(parts) == 1 and parts[0].shape[0] == w
+        else np.linalg.qr(np.vstack(parts), mode="r")
+    )
     f_fac.flags.writeable = False  # shared through the cache
     floor = math.sqrt(4.0 * np.finfo(np.float64).eps * gram_trace)
     _FACTOR_CACHE[key] = (f_fac, n_cols, floor)
@@ -520,8 +638,12 @@ def _hankel_dmd(
         # ||L^-1|| = 1 / sqrt(lambda_min(tridiag(-1, 2, -1))) bounds how far
         # whitening lifts the unresolved singular values.
         floor /= 2.0 * math.sin(math.pi / (2.0 * (d + 1)))
-    # X = U S (Q W)^T with M1 = U S W^T, and X' V = M2 W.
-    u, s, wt = scipy.linalg.svd(m1, full_matrices=False)
+    # X = U S (Q W)^T with M1 = U S W^T, and X' V = M2 W.  With TLS only S is
+    # used (for the rank): U and W come from the projected M1 below.
+    if tls:
+        s = _svd(m1, compute_uv=False)
+    else:
+        u, s, wt = _svd(m1)
     if rank is None:
         rel_floor = max(RANK_FLOOR, floor / s[0]) if s.size and s[0] > 0 else RANK_FLOOR
         r = gavish_donoho_rank(s, (d, n_cols), n_signal=n_signal, floor=rel_floor)
@@ -534,14 +656,14 @@ def _hankel_dmd(
         # X and X' onto the leading r right singular vectors of [X; X'] makes
         # the fit total-least-squares (Hemati et al. 2017); noise-free data
         # already lie in that subspace, so exact eigenvalues are unchanged.
-        _, _, vt_aug = scipy.linalg.svd(np.vstack([m1, m2]), full_matrices=False)
+        _, _, vt_aug = _svd(np.vstack([m1, m2]))
         proj = vt_aug[:r].T @ vt_aug[:r]
         m1, m2 = m1 @ proj, m2 @ proj
-        u, s_p, wt = scipy.linalg.svd(m1, full_matrices=False)
+        u, s_p, wt = _svd(m1)
     else:
         s_p = s
     a_r = (u[:, :r].T @ m2 @ wt[:r].T) / s_p[:r]  # U_r^T X' V_r S_r^-1
-    lam = scipy.linalg.eigvals(a_r)
+    lam = _eigvals(a_r)
     pairs = _stable_pairs(lam, step, nyquist_margin)
     return _GroupResult(pairs[:, 0], pairs[:, 1], r, d, s)
 
@@ -572,6 +694,8 @@ def _merge(groups: list[FloatArray], tol: float) -> FloatArray:
     Only poles from *different* steps are merged: within one step the DMD
     eigenvalues are distinct estimates and must stay apart.
     """
+    if len(groups) == 1:  # one step: nothing to merge (the mean of one pole is itself)
+        return np.array(groups[0], dtype=np.float64).reshape(-1, 2)
     merged: list[list[FloatArray]] = []  # members, each (sigma, omega)
     owners: list[set[int]] = []
     for g, cand in enumerate(groups):
@@ -624,7 +748,7 @@ def displacement_energy(
         norms = np.linalg.norm(q, axis=0)
         norms[norms == 0] = 1.0
         qn = q / norms
-        coef = scipy.linalg.lstsq(qn, y.T)[0]  # (1 + 2p, m)
+        coef = _lstsq(qn, y.T)  # (1 + 2p, m)
         a, b = coef[1::2], coef[2::2]  # (p, m)
         cross = np.einsum("ti,ti->i", qn[:, 1::2], qn[:, 2::2])  # <sin_q, cos_q>
         energy += step * np.sum(a**2 + 2 * cross[:, None] * a * b + b**2, axis=1)
@@ -652,8 +776,8 @@ def initial_estimate(
     delays: int | None = None,
     rank: int | None = None,
     method: Literal["hankel", "paper"] = "hankel",
-    nyquist_margin: float = 1e-3,
-    merge_tol: float = 0.05,
+    nyquist_margin: float = NYQUIST_MARGIN,
+    merge_tol: float = MERGE_TOL,
     whiten: bool = True,
     tls: bool = True,
 ) -> InitialEstimate:
@@ -710,6 +834,40 @@ def initial_estimate(
         raise ValueError(f"merge_tol must be >= 0, got {merge_tol!r}")
 
     blocks = _parse_blocks(t, Y)
+    return _estimate(blocks, n_pairs, delays, rank, method, nyquist_margin, merge_tol, whiten, tls)
+
+
+def estimate_checked(
+    blocks: Sequence[tuple[FloatArray, FloatArray]], n_pairs: int
+) -> InitialEstimate:
+    """:func:`initial_estimate` with its defaults, on blocks already checked by
+    :func:`expfit.validate.validate_block` with ``uniform=True`` (as :func:`expfit.fit`
+    does): the same result, without checking the data a second time."""
+    n_pairs = _check_int(n_pairs, "n_pairs", 1)
+    labelled = [
+        _Block(
+            t=t,
+            y=y,
+            step=float((t[-1] - t[0]) / (t.shape[0] - 1)),
+            label=f"block {b}: " if len(blocks) > 1 else "",
+        )
+        for b, (t, y) in enumerate(blocks)
+    ]
+    return _estimate(labelled, n_pairs, None, None, "hankel", NYQUIST_MARGIN, MERGE_TOL, True, True)
+
+
+def _estimate(
+    blocks: list[_Block],
+    n_pairs: int,
+    delays: int | None,
+    rank: int | None,
+    method: str,
+    nyquist_margin: float,
+    merge_tol: float,
+    whiten: bool,
+    tls: bool,
+) -> InitialEstimate:
+    """:func:`initial_estimate` on validated blocks and arguments."""
     groups = _group_by_step(blocks)
     notes: list[str] = []
 

@@ -28,7 +28,7 @@ from expfit.diagnostics import (
     joint_covariance_factored_traced,
     joint_covariance_traced,
 )
-from expfit.estimate import initial_estimate
+from expfit.estimate import estimate_checked
 from expfit.problem import Problem, build_problem
 from expfit.projection import at_solution, at_solution_factored, linearise, residual
 from expfit.result import FitResult
@@ -288,15 +288,8 @@ def fit_blocks(
     info: dict = {}
     filled = 0
     if initial is None:
-        est = (
-            estimate
-            if estimate is not None
-            else initial_estimate(
-                blocks if len(blocks) > 1 else blocks[0][0],
-                None if len(blocks) > 1 else blocks[0][1],
-                n_pairs,
-            )
-        )
+        # the blocks passed validate_block(uniform=True) in expfit.fit: not checked again
+        est = estimate if estimate is not None else estimate_checked(blocks, n_pairs)
         sigma0, omega0 = np.asarray(est.sigma, float), np.asarray(est.omega, float)
         notes += [f"initial estimate: {w}" for w in est.warnings]
         info["estimate_pairs_found"] = int(sigma0.size)
@@ -382,9 +375,13 @@ def finish(
     else:  # from solve_and_evaluate: numpy already
         out = evaluated
     order = np.argsort(out["omega"], kind="stable")
+    # Usually the solver keeps the start's order by omega: then nothing is permuted.
+    in_order = order.tolist() == list(range(j))
     sigma, omega = out["sigma"][order], out["omega"][order]
     beta = out["beta"]  # (m, p): [a_1, b_1, ..., (d)] solver order
-    c = (beta[:, 0 : 2 * j : 2] - 1j * beta[:, 1 : 2 * j : 2])[:, order]
+    c = beta[:, 0 : 2 * j : 2] - 1j * beta[:, 1 : 2 * j : 2]
+    if not in_order:
+        c = c[:, order]
     residues = 0.5 * c
     static = beta[:, -1].copy() if st.static_term else np.zeros(beta.shape[0])
     poles = -sigma + 1j * omega
@@ -397,13 +394,13 @@ def finish(
         F = fitted_all[start : start + Yb.shape[0], : tb.size]
         fitted.append(F)
         E2 = (Yb - F) ** 2
-        rss += float(np.sum(E2))
-        ss = np.sum(E2, axis=1)
-        nrmse.append(np.sqrt(ss / tb.size) / np.ptp(Yb, axis=1))
-        sst = np.sum((Yb - Yb.mean(axis=1, keepdims=True)) ** 2, axis=1)
+        rss += float(E2.sum())
+        ss = E2.sum(axis=1)
+        nrmse.append(np.sqrt(ss / tb.size) / (Yb.max(axis=1) - Yb.min(axis=1)))  # range
+        sst = ((Yb - Yb.mean(axis=1, keepdims=True)) ** 2).sum(axis=1)
         r2.append(1.0 - ss / sst)
         start += Yb.shape[0]
-    nrmse, r2 = np.concatenate(nrmse), np.concatenate(r2)
+    nrmse, r2 = (v[0] if len(v) == 1 else np.concatenate(v) for v in (nrmse, r2))
     n_obs = problem.n_samples
     n_params = 2 * j + st.n_free_per_row * st.n_groups
     dof = max(n_obs - n_params, 1)
@@ -430,12 +427,18 @@ def finish(
             full=2 * j + m * q <= FULL_COVARIANCE_MAX,
         )
     # Order pairs by omega everywhere.
-    perm_nl = np.concatenate([order, j + order])
-    cov_nn = cov_nn.take(perm_nl, 0).take(perm_nl, 1)  # = [np.ix_(perm, perm)], faster
-    if cov_full is not None:
-        lin = np.concatenate([np.stack([2 * order, 2 * order + 1], 1).ravel(), np.arange(2 * j, q)])
-        perm = np.concatenate([perm_nl, (2 * j + np.arange(m)[:, None] * q + lin[None, :]).ravel()])
-        cov_full = cov_full.take(perm, 0).take(perm, 1)
+    if in_order:  # own copies (the compiled call's outputs are views of one buffer)
+        cov_nn = np.array(cov_nn)
+        cov_full = None if cov_full is None else np.array(cov_full)
+    else:
+        perm_nl = np.concatenate([order, j + order])
+        cov_nn = cov_nn.take(perm_nl, 0).take(perm_nl, 1)  # = [np.ix_(perm, perm)], faster
+        if cov_full is not None:
+            pair_cols = np.stack([2 * order, 2 * order + 1], 1).ravel()
+            lin = np.concatenate([pair_cols, np.arange(2 * j, q)])
+            rows = (2 * j + np.arange(m)[:, None] * q + lin[None, :]).ravel()
+            perm = np.concatenate([perm_nl, rows])
+            cov_full = cov_full.take(perm, 0).take(perm, 1)
 
     status = SolverStatus.parse(int(report.status))
     sigma_max = float(problem.sigma_max) * float(problem.omega_max)

@@ -67,9 +67,8 @@ def validate_block(
         (c, i), what = _first_nonfinite(y)
         raise ValueError(f"{label}Y[{c}, {i}] is {what}: data must be finite")
     dt = np.diff(t)
-    bad = np.flatnonzero(dt <= 0)
-    if bad.size:
-        k = int(bad[0])
+    if not (dt > 0).all():  # the index only on failure: this runs on every fit
+        k = int(np.flatnonzero(~(dt > 0))[0])
         raise ValueError(
             f"{label}t must be strictly increasing: t[{k + 1}] = {float(t[k + 1])!r} <= "
             f"t[{k}] = {float(t[k])!r}"
@@ -77,7 +76,7 @@ def validate_block(
     if uniform:
         step = float((t[-1] - t[0]) / (n - 1))
         dev = np.abs(dt - step)
-        k = int(np.argmax(dev))
+        k = int(dev.argmax())
         if dev[k] > UNIFORM_RTOL * step:
             raise ValueError(
                 f"{label}t is not uniformly sampled: t[{k + 1}] - t[{k}] = {float(dt[k])!r} "
@@ -86,7 +85,7 @@ def validate_block(
             )
     scale = np.maximum(np.abs(y_max), np.abs(y_min))  # = max |y| per channel, exactly
     const = y_max - y_min <= CONSTANT_RTOL * scale
-    if np.any(const):
+    if const.any():
         c = int(np.flatnonzero(const)[0])
         kind = " (all zero)" if scale[c] == 0 else f" (every sample equals {float(y[c, 0])!r})"
         raise ValueError(
