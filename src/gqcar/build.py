@@ -80,6 +80,7 @@ from gqcar.lti.modes import (
 from gqcar.lti.reduction import BalredResult, balred, hankel_singular_values
 from gqcar.lti.residualize import residualize_maxwell_artefacts
 from gqcar.lti.statespace import StateSpace
+from gqcar.lti.threads import one_blas_thread
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar
@@ -231,13 +232,24 @@ class ModalSISO:
         self.poles = lam
         self.residues = (sys.C @ V)[0] * np.linalg.solve(V, sys.B.astype(complex))[:, 0]
         self.feedthrough = float(sys.D[0, 0])
+        self._solved: dict[complex, complex] = {}
 
     def response(self, s: np.ndarray) -> np.ndarray:
         """G(s) at complex ``s``: a dense solve per point for small systems (exact), the
-        modal sum beyond 100 states (round-off of order cond(V) eps)."""
+        modal sum beyond 100 states (round-off of order cond(V) eps).
+
+        The dense solves are kept per point: :func:`order_advice` checks one G_ii against
+        several orders on grids that share all but the reduced model's pole frequencies
+        (each point is its own solve, so a kept value is the value a new solve gives).
+        """
         s = np.asarray(s, complex)
         if self.system.n_states <= 100:
-            return self.system.frequency_response(s)[:, 0, 0]
+            pts = s.ravel().tolist()
+            new = [x for x in dict.fromkeys(pts) if x not in self._solved]
+            if new:
+                g = self.system.frequency_response(np.asarray(new, complex))[:, 0, 0]
+                self._solved.update(zip(new, g.tolist(), strict=True))
+            return np.asarray([self._solved[x] for x in pts], complex).reshape(s.shape)
         return self.feedthrough + np.sum(
             self.residues[None, :] / (s[:, None] - self.poles[None, :]), axis=1
         )
@@ -408,6 +420,7 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+@one_blas_thread()  # reductions and checks of one small G_ii (gqcar.lti.threads)
 def order_advice(
     G_ii: StateSpace,
     eq27_hz: float,
@@ -418,16 +431,20 @@ def order_advice(
     max_order: int = RECOMMEND_MAX_ORDER,
     stop_at_first: bool = True,
     full_hop_hz: float | None = None,
+    modal: ModalSISO | None = None,
+    hsv: np.ndarray | None = None,
 ) -> OrderAdvice:
     """Reduce G_ii at orders 2, 3, ... and check each (:func:`check_reduction`).
 
     The recommended order is the smallest that keeps the hop pair and the dominant modes
     (within :data:`HOP_SHIFT_LIMIT` and :data:`MODE_SHIFT_LIMIT`), stays within
     :data:`REDUCTION_ERROR_LIMIT` of G_ii and is stable.  ``stop_at_first``: stop there.
+    ``modal``, ``hsv``: ``ModalSISO(G_ii)`` and ``hankel_singular_values(G_ii)`` when
+    already at hand (the build's).
     """
-    fm = ModalSISO(G_ii)
+    fm = ModalSISO(G_ii) if modal is None else modal
     gmax = float(np.max(np.abs(fm.response(2j * np.pi * _check_grid(fm)))))
-    hsv = hankel_singular_values(G_ii)
+    hsv = hankel_singular_values(G_ii) if hsv is None else np.asarray(hsv)
     n_max = min(int(max_order), int(np.sum(hsv > 1e-10 * hsv[0])))
     rows, best = [], None
     for n in range(2, n_max + 1):
@@ -559,6 +576,9 @@ class BuildResult:
     model_form_values: Mapping[str, float | int | str] | None = None
     input_diagnostics: tuple[BuildWarning, ...] = ()
     """Warnings that need more than the reduction (supported range, model form)."""
+    g_ii_modal: ModalSISO | None = field(default=None, repr=False, compare=False)
+    """G_ii's eigen-decomposition and its solved responses, as :attr:`check` used them
+    (:attr:`order_advice` checks the other orders against the same)."""
 
     # ------------------------------------------------------------ shortcuts
     @property
@@ -675,6 +695,8 @@ class BuildResult:
             proper=self.reduction.proper,
             band_hz=self.reduction.band_hz,
             full_hop_hz=self.check.full_hop_hz,
+            modal=self.g_ii_modal,
+            hsv=self.reduction.hsv,
         )
 
     @property
@@ -1000,8 +1022,9 @@ def build(
     qc = QuarterCar.from_car(car, wheel)
     eq27 = qc.wheel_hop_eq27_hz()
     hop = wheel_hop_mode(modes, eq27)
+    g_ii_modal = ModalSISO(G_ii)
     check = check_reduction(
-        G_ii, red.reduced, eq27, full_order_wheel_hop_mode(model, car, wheel).frequency_hz
+        g_ii_modal, red.reduced, eq27, full_order_wheel_hop_mode(model, car, wheel).frequency_hz
     )
     unc = (
         None
@@ -1057,6 +1080,7 @@ def build(
         model_form_status=status,
         model_form_values=values,
         input_diagnostics=extra,
+        g_ii_modal=g_ii_modal,
     )
 
 

@@ -39,7 +39,11 @@ the residues ``r_k = (c V)_k (V^-1 b)_k`` of ``G_ii``
 * the DC gain ``-c A^-1 b`` (a linear solve, not the residues).
 
 The kernel runs over chunks of :data:`CHUNK` variants (the last chunk is padded,
-so it compiles once) and calls ``progress(done, total)`` after each.
+so it compiles once) and calls ``progress(done, total)`` after each.  A study of at
+most :data:`NUMPY_MAX_VARIANTS` variants (the demo's, a command-line study of a few
+values) runs the same steps in numpy, one variant at a time, on the chain's own
+compiled state space (:func:`gqcar.chain.ground_to_body`'s): compiling the kernel
+costs more than a few variants do.
 
 What is reported (the reduction)
 --------------------------------
@@ -103,6 +107,7 @@ from gqcar.io.car_toml import apply_override, check_plausible, get_value
 from gqcar.lti.modes import modes_of, wheel_hop_mode
 from gqcar.lti.reduction import balred
 from gqcar.lti.statespace import StateSpace
+from gqcar.lti.threads import one_blas_thread
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 from gqcar.quarter_car import QuarterCar
@@ -132,6 +137,9 @@ LANES = 8
 """Variants vmapped together inside a kernel call."""
 REDUCE_AUTO_MAX = 256
 """``reduce="auto"``: balred per variant up to this many variants."""
+NUMPY_MAX_VARIANTS = 16
+"""Studies up to this many variants skip the batched kernel (:func:`_one_variant_np`):
+compiling it takes longer than a few variants do in numpy (``benchmarks/bench_demo.py``)."""
 SETTLING_BAND = 0.02
 """Settling-time band: |y - y_ss| <= 2 % of |y_ss|."""
 
@@ -363,6 +371,23 @@ def _one_variant(body, weights, p, i, s, t):
     dc = d - c @ jnp.linalg.solve(A, b)
     score = wheel_hop_scores(lam, V, C, weights, p[4], i)  # gqcar.hop: the full-order hop
     return H, y, dc, lam, score, A, b, c
+
+
+def _one_variant_np(body, weights, p, i, s, t):
+    """:func:`_one_variant` in numpy on :func:`gqcar.chain.chain_matrices`' compiled program
+    (the one :func:`gqcar.chain.ground_to_body` runs), for a study of a few variants."""
+    from gqcar.chain import _chain_jit
+
+    A, B, C, Dg = (np.asarray(m) for m in _chain_jit(body, *(p[k] for k in range(7))))
+    d = Dg[i, i]
+    b, c = B[:, i], C[i]
+    lam, V = np.linalg.eig(A)
+    r = (c.astype(complex) @ V) * np.linalg.solve(V, b.astype(complex))
+    H = np.sum(r[None, :] / (s[:, None] - lam[None, :]), axis=1) + d
+    y = np.real(np.sum((r / lam)[None, :] * (np.exp(t[:, None] * lam[None, :]) - 1.0), axis=1))
+    dc = d - c @ np.linalg.solve(A, b)
+    score = wheel_hop_scores(lam, V, C, weights, p[4], i)
+    return H, y + d, dc, lam, score, A, b, c
 
 
 @jax.jit
@@ -649,6 +674,30 @@ class StudyResult:
 # ----------------------------------------------------------------------------- driver
 
 
+def _run_kernel(body, cars, i, freq_hz, t_s, progress):
+    """:func:`_kernel` over chunks of :data:`CHUNK` variants: per chunk the outputs of
+    :func:`_one_variant` (numpy), ``progress(done, N)`` after each when given."""
+    N = len(cars)
+    with numerics():
+        body_j = tuple(None if m is None else jnp.asarray(m) for m in body)
+        weights = jnp.asarray(body_energy_weights(body))
+        P = _param_arrays(cars)
+        s = jnp.asarray(2j * np.pi * freq_hz)
+        tj = jnp.asarray(t_s)
+        chunk = min(CHUNK, N)
+        outs = []
+        for start in range(0, N, chunk):
+            block = P[start : start + chunk]
+            n_real = block.shape[0]
+            if n_real < chunk:  # pad: one compiled shape
+                block = np.concatenate([block, np.repeat(block[-1:], chunk - n_real, axis=0)])
+            res = _kernel(body_j, weights, jnp.asarray(block), i, s, tj)
+            outs.append([np.asarray(x)[:n_real] for x in res])
+            if progress is not None:
+                progress(start + n_real, N)
+    return outs
+
+
 def run_study(
     model: ModalModel | BodyMatrices,
     car: CarParameters,
@@ -731,22 +780,15 @@ def run_study(
     t0 = time.perf_counter()
     with numerics():
         body = model if isinstance(model, BodyMatrices) else body_state_space(model)
-        body_j = tuple(None if m is None else jnp.asarray(m) for m in body)
-        weights = jnp.asarray(body_energy_weights(body))
-        P = _param_arrays(cars)
-        s = jnp.asarray(2j * np.pi * freq_hz)
-        tj = jnp.asarray(t_s)
-        chunk = min(CHUNK, N)
-        outs = []
-        for start in range(0, N, chunk):
-            block = P[start : start + chunk]
-            n_real = block.shape[0]
-            if n_real < chunk:  # pad: one compiled shape
-                block = np.concatenate([block, np.repeat(block[-1:], chunk - n_real, axis=0)])
-            res = _kernel(body_j, weights, jnp.asarray(block), i, s, tj)
-            outs.append([np.asarray(x)[:n_real] for x in res])
-            if progress is not None and last == "kernel":
-                progress(start + n_real, N)
+    if N <= NUMPY_MAX_VARIANTS:
+        P, w, s = _param_arrays(cars), body_energy_weights(body), 2j * np.pi * freq_hz
+        with numerics():
+            per = [_one_variant_np(body, w, P[v], i, s, t_s) for v in range(N)]
+        outs = [[np.stack(x) for x in zip(*per, strict=True)]]  # one "chunk"
+        if progress is not None and last == "kernel":
+            progress(N, N)
+    else:
+        outs = _run_kernel(body, cars, i, freq_hz, t_s, progress if last == "kernel" else None)
     H, y, dc, lam, score, A, b, c = (np.concatenate(parts) for parts in zip(*outs, strict=True))
     timings["kernel"] = time.perf_counter() - t0
 
@@ -760,17 +802,18 @@ def run_study(
     t2 = time.perf_counter()
     hop_r = np.full(N, np.nan)
     if do_reduce:
-        for v in range(N):
-            g = StateSpace(A[v], b[v][:, None], c[v][None, :], np.zeros((1, 1)))
-            try:
-                modes = modes_of(balred(g, order, band_hz=band_hz).reduced.poles())
-                hop_r[v] = wheel_hop_mode(
-                    modes, QuarterCar.from_car(cars[v], wheel).wheel_hop_eq27_hz()
-                ).frequency_hz
-            except ValueError:
-                pass  # no wheel-hop pair in the reduced model: NaN
-            if progress is not None and last == "reduce":
-                progress(v + 1, N)
+        with one_blas_thread():  # one small reduction each (gqcar.lti.threads)
+            for v in range(N):
+                g = StateSpace(A[v], b[v][:, None], c[v][None, :], np.zeros((1, 1)))
+                try:
+                    modes = modes_of(balred(g, order, band_hz=band_hz).reduced.poles())
+                    hop_r[v] = wheel_hop_mode(
+                        modes, QuarterCar.from_car(cars[v], wheel).wheel_hop_eq27_hz()
+                    ).frequency_hz
+                except ValueError:
+                    pass  # no wheel-hop pair in the reduced model: NaN
+                if progress is not None and last == "reduce":
+                    progress(v + 1, N)
     timings["reduce"] = time.perf_counter() - t2
     missing = int(np.sum(np.isnan(hop_r))) if do_reduce else 0
     if missing:

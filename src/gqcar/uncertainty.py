@@ -84,6 +84,7 @@ from gqcar.hop import full_order_wheel_hop_mode
 from gqcar.lti.band_limited import DEFAULT_REDUCTION_BAND_HZ
 from gqcar.lti.modes import HOP_BAND_HZ
 from gqcar.lti.residualize import residualize_maxwell_artefacts
+from gqcar.lti.threads import one_blas_thread
 from gqcar.modal import ModalModel
 from gqcar.params import CarParameters
 
@@ -726,6 +727,33 @@ def body_matrices_jnp(theta, n_pairs: int, static: bool = False):
     return A, B, Cx, Cx @ A, Cx @ B
 
 
+def body_matrices_np(theta: np.ndarray, n_pairs: int, static: bool = False):
+    """:func:`body_matrices_jnp` in numpy, for one call where compiling it would cost more.
+
+    The same operations in the same order (the same values to the bit on the demo's
+    perturbations): the finite differences of :func:`reduced_model` call it a few hundred
+    times per propagation, and each distinct ``(n_pairs, static)`` would otherwise be a
+    separate compilation.
+    """
+    sigma, omega, r, D = (np.asarray(a) for a in unpack(np.asarray(theta, float), n_pairs))
+    j = n_pairs
+    eye = np.eye(4)
+    A = np.zeros((8 * j, 8 * j))
+    for k in range(j):  # block diagonal: one 8x8 block per pair
+        A[8 * k : 8 * k + 8, 8 * k : 8 * k + 8] = np.block(
+            [[-sigma[k] * eye, -omega[k] * eye], [omega[k] * eye, -sigma[k] * eye]]
+        )
+    B = np.tile(np.vstack([eye, np.zeros((4, 4))]), (j, 1))
+    rt = np.transpose(r, (1, 0, 2))  # [point, excited, k]
+    Cx = np.concatenate(
+        [np.hstack([2.0 * np.real(rt[:, :, k]), -2.0 * np.imag(rt[:, :, k])]) for k in range(j)],
+        axis=1,
+    )
+    if static:
+        return A, B, Cx, D.T
+    return A, B, Cx, Cx @ A, Cx @ B
+
+
 def chain_takes_static_compliance() -> bool:
     """Whether :func:`gqcar.chain.chain_matrices` accepts a body with a static compliance."""
     from gqcar import chain
@@ -744,9 +772,7 @@ def _eig_form(theta, n_pairs, car_arrays, y, x, static=False):
     return jnp.vdot(y, _g_matrices(theta, n_pairs, car_arrays, static)[0] @ x)
 
 
-_g_jit = jax.jit(_g_matrices, static_argnums=(1, 3))
 _eig_jac_jit = jax.jit(jax.jacfwd(_eig_form), static_argnums=(1, 5))
-_body_jit = jax.jit(body_matrices_jnp, static_argnums=(1, 2))
 
 
 def default_frequency_grid(n: int = 240) -> np.ndarray:
@@ -1146,7 +1172,13 @@ def propagate(
     if static and not chain_takes_static_compliance():
         flags.add(UncertaintyFlag.STATIC_COMPLIANCE)
     else:
-        A = np.asarray(_g_jit(th, j, ca, static)[0])
+        from gqcar.chain import BodyMatrices, _chain_jit
+
+        # the chain's own compiled program (the build's G used it already), on the body
+        # of body_matrices_np: the same A to the bit as the chain of body_matrices_jnp
+        # under one jit of its own, without compiling that
+        body = body_matrices_np(theta0, j, static)
+        A = np.asarray(_chain_jit(BodyMatrices(*body) if static else body, *ca)[0])
         lam, vl, vr = scipy.linalg.eig(A, left=True, right=True)
         modes = [m for m in modes_of(lam) if HOP_BAND_HZ[0] <= m.frequency_hz <= HOP_BAND_HZ[1]]
         # the hop of this wheel by mode shape (gqcar.hop), as the build's check: G has
@@ -1240,12 +1272,13 @@ def reduced_model(theta, n_pairs, car, i, order, method, proper, band_hz=None):
 
     theta = np.asarray(theta, float)
     static = bool(np.any(theta[-16:] != 0.0))
-    body = tuple(np.asarray(m, float) for m in _body_jit(jnp.asarray(theta), n_pairs, static))
+    body = body_matrices_np(theta, n_pairs, static)
     fastest = float(np.max(np.hypot(theta[:n_pairs], theta[n_pairs : 2 * n_pairs])))
     G, _ = residualize_maxwell_artefacts(ground_to_body(body, car), fastest)
     return balred(G.subsystem(i, i), order, method=method, proper=proper, band_hz=band_hz).reduced
 
 
+@one_blas_thread()  # a few hundred reductions of a small G_ii (gqcar.lti.threads)
 def _reduced_fd(theta0, L, j, car, i, f, order, method, proper, band_hz, eq27):
     from gqcar.lti.modes import modes_of, wheel_hop_mode
 
@@ -1289,7 +1322,7 @@ def _reduced_fd(theta0, L, j, car, i, f, order, method, proper, band_hz, eq27):
     if hop is not None:
         df = np.real(np.conj(p0[k]) * dp[k]) / abs(p0[k])  # d|p| per standard deviation
         nonlinear, at_resolution = _hop_linearity(
-            theta0, L, j, car, i, order, method, proper, band_hz, p0[k], df, h
+            theta0, L, j, car, i, order, method, proper, band_hz, p0[k], df, h, nominal
         )
     return (
         poles,
@@ -1311,7 +1344,7 @@ def _hop_of(red, p_ref: complex) -> float:
 
 
 def reduction_resolution(
-    theta0, L, j, car, i, order, method, proper, band_hz, p_ref: complex
+    theta0, L, j, car, i, order, method, proper, band_hz, p_ref: complex, nominal=None
 ) -> float:
     """Round-off of the G_red hop |p| (rad/s): its largest change under void perturbations.
 
@@ -1323,8 +1356,11 @@ def reduction_resolution(
     ``theta0 + e L z`` (``z`` standard normal, ``e`` = :data:`RESOLUTION_STEP_SD`:
     a change inside the fitted model class that moves the hop by a millionth of its
     standard error) measure it; the largest deviation is kept (a conservative bound).
+    ``nominal``: the reduction at ``theta0`` when already at hand.
     """
-    hop0 = _hop_of(reduced_model(theta0, j, car, i, order, method, proper, band_hz), p_ref)
+    if nominal is None:
+        nominal = reduced_model(theta0, j, car, i, order, method, proper, band_hz)
+    hop0 = _hop_of(nominal, p_ref)
     rng = np.random.default_rng(0)  # fixed: the same result for the same model
     r = max(L.shape[1], 1)
     dev = []
@@ -1337,7 +1373,7 @@ def reduction_resolution(
     return float(np.max(np.abs(dev)))
 
 
-def _hop_linearity(theta0, L, j, car, i, order, method, proper, band_hz, p_hop, df, h):
+def _hop_linearity(theta0, L, j, car, i, order, method, proper, band_hz, p_hop, df, h, nominal):
     """``(nonlinear, at_resolution)`` of the G_red hop (flags REDUCED_HOP_NONLINEAR and
     REDUCED_HOP_AT_RESOLUTION).
 
@@ -1359,8 +1395,10 @@ def _hop_linearity(theta0, L, j, car, i, order, method, proper, band_hz, p_hop, 
     over all ``r`` axes, is more than :data:`NONLINEAR_RTOL` of ``S``: the G_red hop's
     standard error is mostly round-off (an upper bound).
     """
-    delta = reduction_resolution(theta0, L, j, car, i, order, method, proper, band_hz, p_hop)
-    hop0 = _hop_of(reduced_model(theta0, j, car, i, order, method, proper, band_hz), p_hop)
+    delta = reduction_resolution(
+        theta0, L, j, car, i, order, method, proper, band_hz, p_hop, nominal
+    )
+    hop0 = _hop_of(nominal, p_hop)  # the reduction at theta0, already at hand
     r = df.size
     total = float(np.sqrt(np.sum(df**2)))
     tangent_noise = delta / (math.sqrt(2.0) * h)

@@ -137,6 +137,14 @@ def run(args) -> int:
     from gqcar.validation import compare_build, frequency_grid
 
     t_start = time.perf_counter()
+    phases: dict[str, float] = {}  # wall seconds per step, printed at the end
+    clock = [t_start]
+
+    def lap(name: str) -> None:
+        now = time.perf_counter()
+        phases[name] = phases.get(name, 0.0) + now - clock[0]
+        clock[0] = now
+
     out = check_output_dir(args.output, "-o")
     out.mkdir(parents=True, exist_ok=True)
     data = find_data()
@@ -156,6 +164,7 @@ def run(args) -> int:
 
     from gqcar.identify import fit_step_tests
 
+    lap("read")
     print("\n== 1. fit (sections 4-5) ==")
     rec = fit_step_tests(tests, "auto", constraints=True)
     print("recommended: automatic order, x(0) = x'(0) = 0")
@@ -164,6 +173,7 @@ def run(args) -> int:
     print("\nthe paper's setting: j = 3, no constraints")
     print(j3.report())
 
+    lap("fit")
     print("\n== 2. chain H -> Hn -> G and reduction (sections 6-8, Appendix C) ==")
     # Built as `gqcar build` builds the MODEL.json written below: the model, the fit's
     # covariance (standard errors of G) and its sampling (the supported range), all
@@ -185,6 +195,7 @@ def run(args) -> int:
         order_selection=order_rows,
     )
     print(res.summary())
+    lap("build")
 
     print("\n== 3. errors against the reference vehicle's exact G_11 ==")
     from gqcar.validation import errors
@@ -228,6 +239,7 @@ def run(args) -> int:
         j3_note = f"state-space chain refused: {str(err).splitlines()[0]}"
     print(f"  j = 3 unconstrained: {j3_note}")
 
+    lap("errors")
     print("\n== 4. wheel hop (section 10.2, Table 4) ==")
     print(
         f"  G_red poles {res.wheel_hop_hz:.2f} Hz, eq. (27) {res.wheel_hop_eq27_hz:.2f} Hz, "
@@ -266,6 +278,7 @@ def run(args) -> int:
     table4 = wheel_hop_table(rec.model, car, "FL", reference=ref, study=hop_study)
     print(format_wheel_hop_table(table4, "FL"))
 
+    lap("studies")
     figures: list[str] = []
     if not args.no_plots:
         from gqcar.plots.response import (
@@ -309,6 +322,7 @@ def run(args) -> int:
                 str(plot_fit_orders(tests, (1, 2, 3), out / "figure05_orders.png", fits={3: j3}))
             )
         print("\nfigures: " + ", ".join(figures))
+        lap("figures")
 
     result = res.to_result_json()
     result["validation"] = cmp.to_dict()
@@ -322,5 +336,7 @@ def run(args) -> int:
     atomic_write_text(out / "MODEL.json", json.dumps(model_doc, indent=2) + "\n")
     atomic_write_text(out / "RESULT.json", json.dumps(result, indent=2) + "\n")
     print(f"\nwrote {out / 'MODEL.json'}, {out / 'RESULT.json'}")
+    lap("write")
     print(f"demo done in {time.perf_counter() - t_start:.1f} s")
+    print("  steps (s): " + ", ".join(f"{k} {v:.1f}" for k, v in phases.items()))
     return 0

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
-from gqcar.lti.reduction import minimal_realisation, psd_factor
+from gqcar.lti.reduction import _minimal_from_svd, _square_root_svd, minimal_realisation, psd_factor
 from gqcar.lti.statespace import StateSpace
 
 __all__ = [
@@ -69,19 +69,20 @@ class BandOrderError(ValueError):
     (:func:`gqcar.lti.reduction.balred` then falls back to the plain reduction)."""
 
 
-def _s_matrix(A: np.ndarray, w: float) -> np.ndarray:
+def _s_matrix(A: np.ndarray, w: float, eig=None) -> np.ndarray:
     """``S(w) = (j/2pi) log[(A + jwI)(A - jwI)^-1]``, real for real A (imaginary part dropped).
 
     The factors commute with A, so for a diagonalisable ``A = V diag(l) V^-1`` the
     principal logarithm is ``V diag(log((l + jw)/(l - jw))) V^-1`` (a scalar log per pole:
     exact, and ten times cheaper than :func:`scipy.linalg.logm`); when V is
     ill-conditioned (cond > 1e8: nearly defective A) ``logm`` is used instead.
+    ``eig``: ``(lam, V, cond(V))`` of A already at hand (both band edges use the same).
     """
     n = A.shape[0]
     if w == 0.0:
         return np.zeros((n, n))
-    lam, V = np.linalg.eig(A)
-    if np.linalg.cond(V) < 1e8:
+    lam, V, cond = _eig_with_cond(A) if eig is None else eig
+    if cond < 1e8:
         d = np.log((lam + 1j * w) / (lam - 1j * w))
         L = np.linalg.solve(V.T, (V * d[None, :]).T).T  # V diag(d) V^-1
     else:
@@ -91,9 +92,19 @@ def _s_matrix(A: np.ndarray, w: float) -> np.ndarray:
     return np.real(1j / (2 * math.pi) * L)
 
 
-def band_gramians(sys: StateSpace, band_hz: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
-    """Frequency-limited controllability and observability gramians over ``band_hz`` (both |f|)."""
-    if not sys.is_stable():
+def _eig_with_cond(A: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    lam, V = np.linalg.eig(A)
+    return lam, V, float(np.linalg.cond(V))
+
+
+def band_gramians(
+    sys: StateSpace, band_hz: tuple[float, float], *, checked: bool = False
+) -> tuple[np.ndarray, np.ndarray]:
+    """Frequency-limited controllability and observability gramians over ``band_hz`` (both |f|).
+
+    ``checked``: the caller has just found ``sys`` stable (no second eigenvalue solve).
+    """
+    if not checked and not sys.is_stable():
         raise ValueError("frequency-limited balancing needs a stable system")
     lo, hi = (2 * math.pi * float(f) for f in band_hz)
     if not 0.0 <= lo < hi:
@@ -101,7 +112,8 @@ def band_gramians(sys: StateSpace, band_hz: tuple[float, float]) -> tuple[np.nda
     A, B, C = sys.A, sys.B, sys.C
     P = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
     Q = scipy.linalg.solve_continuous_lyapunov(A.T, -C.T @ C)
-    S = _s_matrix(A, hi) - _s_matrix(A, lo)
+    eig = _eig_with_cond(A) if lo > 0.0 else None  # one eigen-decomposition for both edges
+    S = _s_matrix(A, hi, eig) - _s_matrix(A, lo, eig)
     Pb = S @ P + P @ S.T
     Qb = S.T @ Q + Q @ S
     return 0.5 * (Pb + Pb.T), 0.5 * (Qb + Qb.T)
@@ -120,6 +132,8 @@ class BandReduction:
         error_inf: ``max |G - G_r|`` over 1e-3 to 1e3 x the band edges.
         stable: G_r is asymptotically stable.
         dc_gain_full, dc_gain_reduced: G(0), G_r(0).
+        full_hsv: the (ordinary) Hankel singular values of ``sys``, from its minimal
+            realisation (:func:`gqcar.lti.reduction.hankel_singular_values`).
     """
 
     reduced: StateSpace
@@ -133,6 +147,7 @@ class BandReduction:
     stable: bool
     dc_gain_full: float
     dc_gain_reduced: float
+    full_hsv: np.ndarray | None = None
 
 
 def _grid_hz(sys: StateSpace, lo: float, hi: float, n: int = 600) -> np.ndarray:
@@ -166,16 +181,23 @@ def band_errors(
     return e, e / float(np.max(np.abs(gb))), float(np.max(np.abs(gw - rw)))
 
 
-def _stable_minimal(sys: StateSpace, tol: float) -> StateSpace:
+def _stable_minimal(sys: StateSpace, tol: float) -> tuple[StateSpace, np.ndarray, bool]:
     """:func:`minimal_realisation` of a stable ``sys``; should round-off leave a truncated
     pole on the wrong side (the states of tiny Hankel values of a stiff chain are
     ill-determined), the tolerance is raised tenfold, up to 1e-7 (error at most
-    ``2 n tol sigma_1``)."""
-    m = minimal_realisation(sys, tol=tol)
-    while not m.is_stable() and tol < 1e-7:
+    ``2 n tol sigma_1``).
+
+    Returns ``(m, hsv, stable)``: also the Hankel singular values of ``sys`` (the
+    gramians are solved once for every tolerance tried) and whether ``m`` is stable.
+    """
+    svd = _square_root_svd(sys) if sys.n_states else None
+    m = _minimal_from_svd(sys, svd, tol)
+    stable = m.is_stable()
+    while not stable and tol < 1e-7:
         tol *= 10.0
-        m = minimal_realisation(sys, tol=tol)
-    return m
+        m = _minimal_from_svd(sys, svd, tol)
+        stable = m.is_stable()
+    return m, (np.zeros(0) if svd is None else svd[4]), stable
 
 
 def band_order_limit(
@@ -183,10 +205,12 @@ def band_order_limit(
 ) -> int:
     """The largest ``order`` :func:`band_reduce` accepts for ``sys``: the states of its minimal
     realisation with a nonzero frequency-limited Hankel singular value."""
-    m = _stable_minimal(sys, minimal_tol)
+    m, _, stable = _stable_minimal(sys, minimal_tol)
     if m.n_states == 0:
         return 0
-    Pb, Qb = band_gramians(m, band_hz)
+    if not stable:
+        raise ValueError("frequency-limited balancing needs a stable system")
+    Pb, Qb = band_gramians(m, band_hz, checked=True)
     s = scipy.linalg.svdvals(psd_factor(Qb).T @ psd_factor(Pb))
     return int(np.sum(s > 1e-13 * s[0])) if s.size and s[0] > 0 else 0
 
@@ -217,13 +241,15 @@ def band_reduce(
         raise ValueError(f"method must be 'matchdc' or 'truncate', got {method!r}")
     if not sys.is_siso:
         raise ValueError("band_reduce is defined for SISO systems (G_ii)")
-    m = _stable_minimal(sys, minimal_tol)
+    m, full_hsv, stable = _stable_minimal(sys, minimal_tol)
     n = m.n_states
     if order < 1:
         raise ValueError(f"order must be in [1, {n}] (the minimal order), got {order}")
     if order > n:
         raise BandOrderError(f"order must be in [1, {n}] (the minimal order), got {order}")
-    Pb, Qb = band_gramians(m, band_hz)
+    if not stable:
+        raise ValueError("frequency-limited balancing needs a stable system")
+    Pb, Qb = band_gramians(m, band_hz, checked=True)
     Lc, Lo = psd_factor(Pb), psd_factor(Qb)
     U, s, Vt = scipy.linalg.svd(Lo.T @ Lc, lapack_driver="gesvd")
     k = int(np.sum(s > 1e-13 * s[0]))  # states the band gramians see at all
@@ -262,6 +288,7 @@ def band_reduce(
         stable=bool(red.is_stable()),
         dc_gain_full=float(sys.dcgain()[0, 0]),
         dc_gain_reduced=float(red.dcgain()[0, 0]),
+        full_hsv=full_hsv,
     )
 
 

@@ -122,6 +122,11 @@ def gramians(sys: StateSpace) -> tuple[np.ndarray, np.ndarray]:
     symmetrised, in the coordinates of ``sys``.  Shapes (n, n).
     """
     _require_stable(sys)
+    return _gramians(sys)
+
+
+def _gramians(sys: StateSpace) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`gramians` of a system already known to be stable (no second eigenvalue check)."""
     A, B, C = sys.A, sys.B, sys.C
     Wc = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
     Wo = scipy.linalg.solve_continuous_lyapunov(A.T, -C.T @ C)
@@ -138,7 +143,9 @@ def _square_root_svd(sys: StateSpace):
     """Scaling, gramian factors of the rescaled system, and the SVD of ``Lo^T Lc``."""
     _require_stable(sys)
     scaled, sc = _scaled(sys)
-    Lc, Lo = gramian_factors(scaled)
+    # the scaling is a similarity: the poles just checked are the scaled system's too
+    Wc, Wo = _gramians(scaled)
+    Lc, Lo = psd_factor(Wc), psd_factor(Wo)
     U, s, Vt = scipy.linalg.svd(Lo.T @ Lc, lapack_driver="gesvd")
     return sc, Lc, Lo, U, s, Vt.T
 
@@ -181,7 +188,13 @@ def balancing_projection(sys: StateSpace, order: int, rtol: float = 1e-14) -> Ba
     n = sys.n_states
     if not 0 <= order <= n:
         raise ValueError(f"order must be in [0, {n}], got {order}")
-    sc, Lc, Lo, U, s, V = _square_root_svd(sys)
+    return _projection(_square_root_svd(sys), order, rtol)
+
+
+def _projection(svd, order: int, rtol: float) -> BalancingProjection:
+    """:func:`balancing_projection` from the factors and SVD of :func:`_square_root_svd`
+    (computed once when the order is chosen from the same Hankel singular values)."""
+    sc, Lc, Lo, U, s, V = svd
     if order and s[order - 1] <= rtol * s[0]:
         n_sig = int(np.sum(s > rtol * s[0]))
         raise ValueError(
@@ -254,12 +267,19 @@ def minimal_realisation(sys: StateSpace, tol: float = 1e-12) -> StateSpace:
     error is at most ``2 sum`` of the discarded sigma_i, i.e. ``<= 2 n tol sigma_1``.
     Not needed before :func:`balred`, which discards such states anyway.
     """
-    hsv = hankel_singular_values(sys)
+    return _minimal_from_svd(sys, _square_root_svd(sys) if sys.n_states else None, tol)
+
+
+def _minimal_from_svd(sys: StateSpace, svd, tol: float) -> StateSpace:
+    """:func:`minimal_realisation` from ``_square_root_svd(sys)`` (None: no states)."""
+    hsv = np.zeros(0) if svd is None else svd[4]
     if hsv.size == 0 or hsv[0] == 0.0:
         return StateSpace(
             np.zeros((0, 0)), np.zeros((0, sys.n_inputs)), np.zeros((sys.n_outputs, 0)), sys.D
         )
-    return balanced_truncation(sys, int(np.sum(hsv > tol * hsv[0])))
+    # one gramian solve: the projection reuses the factors the order was read from
+    order = int(np.sum(hsv > tol * hsv[0]))
+    return balanced_truncation(sys, order, _projection(svd, order, 1e-14))
 
 
 # ------------------------------------------------------------------ feedthrough
@@ -391,7 +411,7 @@ def balred(
         except BandOrderError:  # the order keeps all the band sees: the plain one is exact
             band_hz = None
         else:
-            hsv = hankel_singular_values(sys)
+            hsv = b.full_hsv  # hankel_singular_values(sys), from the minimal realisation
             red, band_hsv, bound = b.reduced, b.hsv, float("nan")
             band_hz = b.band_hz
     if band_hz is None:
