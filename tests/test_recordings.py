@@ -265,12 +265,14 @@ def test_half_path_within_three_percent(hydraulic, ref, car):
 
 @pytest.mark.validation
 def test_step_input_on_hydraulic_data_is_biased(hydraulic, hydraulic_fit, ref):
-    """The reason for the measured input: the ideal-step model on the same data is off."""
+    """The reason for the measured input: the ideal-step model on the same data is off
+    (measured: 1.5 % against 0.027 % for the worst body mode, both with rank-one
+    residues; 5.6-21 % against 0.7-1.4 % with free residues); asserted at 1 % and 20x."""
     step = fit_step_tests(hydraulic, hydraulic_fit.fit.n_pairs, input="step")
     assert step.constraints["input"] == "step"
     e_step = np.abs(body_mode_errors(step.fit.poles, ref)).max()
     e_meas = np.abs(body_mode_errors(hydraulic_fit.fit.poles, ref)).max()
-    assert e_step > 3 * e_meas and e_step > 0.02
+    assert e_step > 20 * e_meas and e_step > 0.01, (e_step, e_meas)
 
 
 @pytest.mark.validation
