@@ -29,8 +29,9 @@ README = ROOT / "README.md"
 
 # README "Body modes identified from the step tests": relative error of sigma / omega in %
 # per body mode; "0.00 %" is read as < 0.005 %.
-# README: the default fit of data/fox within 0.00018 % (sigma) and 0.00003 % (omega)
-DOC_MODES_AUTO = dict.fromkeys(("roll", "heave", "pitch"), (1.8e-4, 3e-5))
+# README: the default fit of data/fox (rank-one residues) within 0.000018 % (sigma) and
+# 0.0000063 % (omega)
+DOC_MODES_AUTO = dict.fromkeys(("roll", "heave", "pitch"), (1.8e-5, 6.3e-6))
 DOC_MODES_J3_FREE = {"roll": (0.09, 0.07), "heave": (0.65, 0.01), "pitch": (0.04, 0.01)}
 
 

@@ -97,12 +97,14 @@ def test_default_auto_within_one_percent(fox, fox_auto, ref_modes):
 def test_default_auto_beats_era_on_noise_free_data(fox_auto, ref_modes):
     """data/fox is noise-free and exactly a sum of modes (aliased above 25 Hz): ERA on
     the same data reaches 0.00023 % / 0.000013 % at j = 8 (0.022 % / 0.002 % at j = 5),
-    the default 0.00018 % / 0.000029 % (peer table, data/README.md); held to twice that.
+    the default (rank-one residues) 0.000018 % / 0.0000063 % (peer table,
+    data/README.md; free residues 0.00018 % / 0.000029 %); held to twice that.
     It needs the aliased frame modes as residual pairs (0.176 % / 0.033 % without)."""
     from expfit import residual_pairs
 
     es, ew = _rel(fox_auto, ref_modes)
-    assert np.all(es < 3.6e-6) and np.all(ew < 6e-7), (es, ew)
+    assert np.all(es < 3.6e-7) and np.all(ew < 1.3e-7), (es, ew)
+    assert fox_auto.constraints["residues"] == "rank_one"
     assert np.any(residual_pairs(fox_auto.fit))
     assert fox_auto.model.info["residual_pairs"]
     assert "residual pair" in fox_auto.report()
