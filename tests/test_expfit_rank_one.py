@@ -253,3 +253,70 @@ def test_refit_keeps_the_rank_one_model():
     direct = _fit(t, Y2, points)
     assert again.constraints["residues"] == "rank_one"
     np.testing.assert_allclose(again.poles, direct.poles, rtol=1e-7)
+
+
+def test_a_pair_kept_free_keeps_the_exact_residues():
+    """free_pairs: one pair with free residues (the residual-pair path of the model) next
+    to two rank-one pairs; noise-free, every residue is still the system's own."""
+    poles, R = _system()
+    t, Y, points = _step_responses(poles, R)
+    free = _fit(t, Y, points, residues="free")
+    fit = expfit.refine_rank_one(free, points, free_pairs=np.array([False, True, False]))
+    assert fit.constraints["residues"] == "rank_one"
+    assert fit.constraints["free_residue_pairs"] == [1]
+    np.testing.assert_allclose(fit.poles, poles, rtol=1e-8)
+    for c, (o, i) in enumerate(points):
+        np.testing.assert_allclose(fit.residues[c], R[:, o, i], rtol=1e-6, atol=1e-9)
+
+
+def test_consistency_chi_square_is_a_chi_square_on_rank_one_data():
+    """rank_one_consistent on noisy data of a rank-one system: each pair's statistic is a
+    draw of chi-square with 2 (entries - P) = 6 degrees of freedom (6 distinct entries of a
+    symmetric 3 x 3, 3 points), so inside its 1e-4 .. 1 - 1e-4 quantiles; its misfit is at
+    the noise level (0.04-2 % here), below the cluster bound."""
+    from scipy.stats import chi2
+
+    from expfit.rank_one import PAIR_MISFIT_MAX, rank_one_consistent
+
+    poles, R = _system()
+    t, Y, points = _step_responses(poles, R, noise=2e-3, seed=5)
+    free = _fit(t, Y, points, residues="free")
+    ok, stats, misfit = rank_one_consistent(free, points)
+    assert ok.all()
+    assert np.all(stats > chi2.ppf(1e-4, 6)) and np.all(stats < chi2.ppf(1 - 1e-4, 6)), stats
+    assert np.all(misfit < PAIR_MISFIT_MAX), misfit
+
+
+def test_statistics_and_solver_report_in_data_units():
+    """The result's statistics are those of its own residual: r2 and NRMSE recomputed here
+    from the fitted curves, the cost in data units, the start (the free fit's poles) at
+    most a few iterations from the optimum and never below the final cost."""
+    poles, R = _system()
+    t, Y, points = _step_responses(poles, R, noise=2e-3, seed=8)
+    fit = _fit(t, Y, points)
+    assert fit.constraints["residues"] == "rank_one"
+    F = fit.fitted_curves[0]
+    E = Y - F
+    r2 = 1.0 - np.sum(E**2, axis=1) / np.sum((Y - Y.mean(axis=1, keepdims=True)) ** 2, axis=1)
+    np.testing.assert_allclose(fit.r2, r2, rtol=1e-12)
+    np.testing.assert_allclose(fit.nrmse, np.sqrt(np.mean(E**2, axis=1)) / np.ptp(Y, axis=1))
+    assert fit.cost == pytest.approx(0.5 * np.sum(E**2), rel=1e-12)
+    assert fit.cost <= fit.solver["initial_cost"] < 10 * fit.cost
+    assert fit.solver["iterations"] <= 12
+    dof = Y.size - fit.n_parameters
+    assert fit.noise_std == pytest.approx(np.sqrt(np.sum(E**2) / dof), rel=1e-12)
+
+
+def test_a_noisy_single_mode_is_consistent_by_chi_square():
+    """At 5 % noise a weak pair's residues miss rank one by more than the cluster bound
+    (its misfit is noise), but the chi-square statistic, scaled by their standard errors,
+    says it is noise: the pair is still shaped."""
+    from expfit.rank_one import PAIR_MISFIT_MAX, rank_one_consistent
+
+    poles, R = _system()
+    t, Y, points = _step_responses(poles, R, noise=5e-2, seed=2)
+    free = _fit(t, Y, points, residues="free")
+    ok, stats, misfit = rank_one_consistent(free, points)
+    noisy = misfit > PAIR_MISFIT_MAX
+    assert noisy.any(), misfit
+    assert ok[noisy].all(), (stats, misfit)
