@@ -52,6 +52,8 @@ def test_fit_prints_table(tmp_path, capsys):
         (["--pairs", "zero"], "--pairs"),
         (["--pairs", "0"], "--pairs"),
         (["--max-pairs", "0"], "--max-pairs"),
+        (["--residues", "rank1"], "--residues: expected rank_one or free"),
+        (["--residues", "rank_one", "--no-constraints"], "needs reciprocity"),
     ],
 )
 def test_bad_options(tmp_path, capsys, argv, needle):
@@ -238,3 +240,23 @@ def test_plot_onto_a_folder_exit_2_and_no_model(tmp_path, capsys):
     assert err == f"gqcar fit: error: {want}\n"
     assert sorted(x.name for x in tmp_path.iterdir()) == ["figs"]
     assert list((tmp_path / "figs").iterdir()) == []
+
+
+@pytest.mark.parametrize("residues", ["rank_one", "free"])
+def test_residue_model_is_recorded(tmp_path, capsys, residues):
+    """MODEL.json and the report say which residue model was fitted; rank one (the
+    default) gives reciprocal channels the same residues and the body modes of the
+    reference vehicle within 0.3 % at j = 3 (measured 0.04 % / 0.003 %)."""
+    out = tmp_path / "m.json"
+    argv = ["fit", str(DATA / "fox"), "--pairs", "3", "-o", str(out)]
+    if residues == "free":
+        argv[4:4] = ["--residues", "free"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    d = json.loads(out.read_text())
+    assert d["constraints"]["residues"] == residues
+    assert ("rank-one residues" in text) == (residues == "rank_one")
+    if residues == "rank_one":
+        ref = fox_like().modes()[:3]
+        np.testing.assert_allclose(d["sigma"], [x.sigma_per_s for x in ref], rtol=3e-3)
+        np.testing.assert_allclose(d["omega"], [x.omega_rad_s for x in ref], rtol=3e-3)

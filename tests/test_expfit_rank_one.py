@@ -320,3 +320,16 @@ def test_a_noisy_single_mode_is_consistent_by_chi_square():
     noisy = misfit > PAIR_MISFIT_MAX
     assert noisy.any(), misfit
     assert ok[noisy].all(), (stats, misfit)
+
+
+def test_json_round_trip_keeps_the_rank_one_model(tmp_path):
+    """FitResult.save / load: the residue model, its points and the residues survive."""
+    poles, R = _system()
+    t, Y, points = _step_responses(poles, R, noise=2e-3, seed=3)
+    fit = _fit(t, Y, points)
+    fit.save(tmp_path / "fit.json")
+    back = expfit.FitResult.load(tmp_path / "fit.json")
+    assert back.constraints["residues"] == "rank_one"
+    assert [tuple(p) for p in back.constraints["points"]] == points
+    np.testing.assert_array_equal(back.residues, fit.residues)
+    np.testing.assert_array_equal(back.poles, fit.poles)

@@ -133,14 +133,14 @@ def test_half_equals_four_tests(fox, fox_j3, ref_modes):
     """FL+RL (section 9) against the four tests at j = 3.  Both are truncated models of
     data with more modes; with rank-one residues the half set's body modes are 0.25 % /
     0.009 % off the reference vehicle's (the free residues' 0.65 % / 0.07 %), the four
-    tests' 0.03 %: each is checked against the reference, at twice those figures."""
+    tests' 0.04 % / 0.003 %: each is checked against the reference, at twice those."""
     half = StepTests((fox["FL"], fox["RL"]))
     h = fit_step_tests(half, 3, constraints=False)
     assert h.constraints["lateral_symmetry"] and h.constraints["residues"] == "rank_one"
     es, ew = _rel(h, ref_modes)
     assert np.all(es < 5e-3) and np.all(ew < 2e-4), (es, ew)
     es4, ew4 = _rel(fox_j3, ref_modes)
-    assert np.all(es4 < 6e-4) and np.all(ew4 < 2e-4), (es4, ew4)
+    assert np.all(es4 < 8e-4) and np.all(ew4 < 7e-5), (es4, ew4)
     t = np.linspace(0, 1.5, 151)
     a, b = h.model.step_response(t), fox_j3.model.step_response(t)
     assert np.max(np.abs(a - b)) < 5e-3 * np.max(np.abs(b))

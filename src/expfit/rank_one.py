@@ -526,7 +526,8 @@ def refine_rank_one(
     y_rms = np.sqrt(sum(float(np.sum(Yb**2)) for _, Yb in blocks) / n_obs)
     excess = np.sqrt(max(rss - 2.0 * fit.cost, 0.0) / n_obs) / y_rms
     test = dict(
-        statistic=float(statistic),
+        # None where the free fit is exact (no noise variance to scale by): JSON has no inf
+        statistic=float(statistic) if np.isfinite(statistic) else None,
         degrees_of_freedom=int(saved),
         p_value=p_value,
         alpha=REJECT_ALPHA,
