@@ -100,7 +100,24 @@ class FitFlag(enum.Enum):
         return obj
 
 
-class ResidualPairs(enum.Enum):
+class _Option(enum.Enum):
+    """An option of :func:`expfit.fit` given as a member or its string value."""
+
+    @classmethod
+    def parse(cls, value: object):
+        """From a member or its value; a ValueError naming the option otherwise."""
+        if isinstance(value, cls):
+            return value
+        try:
+            return cls(value)
+        except ValueError:
+            raise ValueError(
+                f"{cls._option_name()} must be one of {', '.join(repr(m.value) for m in cls)}, "
+                f"got {value!r}"
+            ) from None
+
+
+class ResidualPairs(_Option):
     """Whether ``n_pairs="auto"`` may admit an order with *residual pairs*.
 
     A residual pair (:func:`expfit.diagnostics.residual_pairs`) sits at
@@ -114,21 +131,12 @@ class ResidualPairs(enum.Enum):
     REJECT = "reject"
     ADMIT = "admit"
 
-    @classmethod
-    def parse(cls, value: object) -> ResidualPairs:
-        """From a member or its value (``"reject"``, ``"admit"``)."""
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(
-                f"residual_pairs must be one of {', '.join(repr(m.value) for m in cls)}, "
-                f"got {value!r}"
-            ) from None
+    @staticmethod
+    def _option_name() -> str:
+        return "residual_pairs"
 
 
-class ResidueModel(enum.Enum):
+class ResidueModel(_Option):
     """How the residues of a pair are shared over channels (:mod:`expfit.rank_one`).
 
     ``FREE``: every coefficient row its own residue (eq. 4-5, linear, eliminated
@@ -141,14 +149,6 @@ class ResidueModel(enum.Enum):
     FREE = "free"
     RANK_ONE = "rank_one"
 
-    @classmethod
-    def parse(cls, value: object) -> ResidueModel:
-        """From a member or its value (``"free"``, ``"rank_one"``)."""
-        if isinstance(value, cls):
-            return value
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(
-                f"residues must be one of {', '.join(repr(m.value) for m in cls)}, got {value!r}"
-            ) from None
+    @staticmethod
+    def _option_name() -> str:
+        return "residues"
