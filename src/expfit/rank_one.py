@@ -81,7 +81,8 @@ model error of a single mode."""
 
 REJECT_EXCESS_RMS = 2e-3
 """Rank one is rejected only where its extra residual is also material: an RMS above this
-fraction of the data's RMS (a 1 % non-reciprocity leaves about 5e-3)."""
+fraction of the data's RMS.  On the test system of ``tests/test_expfit_rank_one.py`` a
+5 % non-reciprocity is rejected; one of 1 % is not (its misfit is below this bound)."""
 
 _COMPLETION_SWEEPS = 30
 
