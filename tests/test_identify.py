@@ -223,20 +223,42 @@ def test_merge_groups():
 
 def test_rise_inside_one_sample_is_reported():
     """A force that rises from 10 % to 90 % between two samples (5 ms rise at 100 Hz) cannot
-    be timed from the samples (the hold takes the ramp's middle): the fit records which
-    tests and says how far |H| may be off; a rise spanning samples (25 ms) says nothing."""
+    be timed from the samples: the fit records which tests and says how far |H| may be
+    off -- omega dt / 3 for a rise inside the first interval (centred at dt / 3), omega
+    dt / 2 for one two samples later (the hold's ramp, centred at dt / 2, is kept); a rise
+    spanning samples (25 ms) says nothing."""
     import dataclasses
 
+    from gqcar.steptests import StepTest
     from gqcar.validation import RECORDINGS
 
     ref = fox_like()
     rec = dataclasses.replace(RECORDINGS[0], duration_s=1.0)
     assert rec.rate_hz == 100.0 and rec.rise_time_s <= 0.5 / rec.rate_hz  # inside one sample
-    fast = fit_step_tests(rec.tests(ref), 3)
+    tests = rec.tests(ref)
+    fast = fit_step_tests(tests, 3)
     assert fast.model.info["rise_unresolved"] == ["FL", "FR", "RL", "RR"]
+    assert fast.model.info["rise_in_first_interval"] == ["FL", "FR", "RL", "RR"]
     (note,) = [n for n in fast.notes if "between two samples" in n]
     in_band = fast.model.omega[~np.isin(np.arange(3), fast.model.info["residual_pairs"])]
-    assert f"{100 * in_band.max() * 0.01 / 2:.2g} %" in note  # omega dt / 2
+    assert "centred at dt / 3" in note
+    assert f"({100 * in_band.max() * 0.01 / 3:.2g} %" in note  # omega dt / 3
+
+    def late(t):  # the same test, its force and response two samples later
+        pad = lambda a: np.concatenate([np.zeros(a.shape[:-1] + (2,)), a[..., :-2]], -1)  # noqa: E731
+        return StepTest(t.excited, t.time_s, pad(t.displacement_m), pad(t.force_N))
+
+    delayed = StepTests(tuple(late(t) if t.excited == "FL" else t for t in tests))
+    assert not delayed["FL"].rise_resolved and not delayed["FL"].rises_in_first_interval
+    mixed = fit_step_tests(delayed, 3)
+    assert mixed.model.info["rise_unresolved"] == ["FL", "FR", "RL", "RR"]
+    assert mixed.model.info["rise_in_first_interval"] == ["FR", "RL", "RR"]
+    rises = [n for n in mixed.notes if "between two samples" in n]
+    assert [n.split(" rises")[0] for n in rises] == [
+        "the force of FR, RL, RR",
+        "the force of FL",
+    ]
+    assert "centred at dt / 3" in rises[0] and "centred at dt / 2" in rises[1]
     slow = fit_step_tests(dataclasses.replace(rec, rise_time_s=0.025).tests(ref), 3)
     assert slow.model.info["rise_unresolved"] == []
     assert not any("between two samples" in n for n in slow.notes)

@@ -164,7 +164,10 @@ def test_settled_force_line_removes_load_cell_noise(ref):
     # a critically damped actuator has no ringing left there: the whiteness test accepts
     # the line from the reader's settled point on
     assert line_start(noisy) == int(np.argmax(k))
-    np.testing.assert_array_equal(fit_input_history(noisy, "trend")[~k], noisy.force_N[~k])
+    fed = fit_input_history(noisy, "trend")
+    np.testing.assert_array_equal(fed[~k][1:], noisy.force_N[~k][1:])
+    assert noisy.rises_in_first_interval  # fed[0]: test_steptests
+    assert fed[0] == pytest.approx(noisy.force_N[1] / 3, rel=1e-15)
 
 
 # --------------------------------------------------------------------------- the fit
@@ -180,31 +183,29 @@ def test_defaults_recover_body_modes_and_g11(recording_fit, ref, car):
     g = g_ii_error(ident.model, ref, car)
     unresolved = [t.excited for t in tests if not t.rise_resolved]
     assert ident.model.info["rise_unresolved"] == unresolved
-    if unresolved and g >= G_TOL:
-        # the 100 Hz / 5 ms case: the rise ends inside one sample, which the samples cannot
-        # time (test_100hz_g11_miss_is_the_rise_inside_one_sample proves the cause); the fit
-        # says so, with the bound omega dt / 2 that the miss stays under
-        assert any("between two samples" in n for n in ident.notes)
-        assert g < 13.85 * tests["FL"].dt_s / 2
-        pytest.xfail(f"{rec.name}: G_11 {100 * g:.2f} % (rise inside one sample; flagged)")
-    assert g < G_TOL
+    assert ident.model.info["rise_in_first_interval"] == unresolved  # all start at t = 0
+    assert any("between two samples" in n for n in ident.notes) == bool(unresolved)
+    assert g < G_TOL, (rec.name, g)
 
 
 @pytest.mark.validation
-def test_100hz_g11_miss_is_the_rise_inside_one_sample(ref, car):
-    """Why the 100 Hz / 5 ms recording misses the 3 % G_11 bound: the rise ends inside
-    the first sample, so the samples (0 at t = 0, 99 % at T = 10 ms) do not say *when*
-    in (0, T) the force rose.  The first-order hold assumes the linear ramp (its area
-    over the first sample is that of a step at T / 2 = 5 ms); the actuator's force has
-    the area of a step at 2.9 ms (closed form below).  A delay d of the input rotates
-    every residue by e^{-p d}, which the free complex residues absorb (the poles stay
-    right, the cost does not tell), so G_11 errs by about omega d near the body modes:
-    13.9 rad/s x 2.1 ms = 2.9 %.  Noise-free force and displacement, j = 4 fixed; the
-    same fit with the first sample set so that the hold's area over (0, T) is the true
-    one (``u0 = 2 area / T - u1``) is within 0.5 %."""
+def test_100hz_rise_inside_the_first_interval(ref, car):
+    """The 100 Hz / 5 ms recording: the rise ends inside the first sample, so the samples
+    (0 at t = 0, 99 % at T = 10 ms) do not say *when* in (0, T) the force rose.  The plain
+    first-order hold assumes the linear ramp over the whole interval (the area of a step
+    at T / 2 = 5 ms); the actuator's force has the area of a step at 2.9 ms (closed form
+    below).  A delay d of the input rotates every residue by e^{-p d}, which the residues
+    absorb (the poles stay right, the cost does not tell), so G_11 errs by about omega d
+    near the body modes: 13.9 rad/s x 2.1 ms = 2.9 %, over the 3 % bound.  With the first
+    sample set so that the hold's area over (0, T) is the true one
+    (``u0 = 2 area / T - u1``) the fit is within 0.5 %; the default, which centres such a
+    rise at T / 3 (3.3 ms, 0.4 ms late), within 13.85 x 0.4 ms + 0.5 % = 1.1 %.
+    Noise-free force and displacement, j = 4 fixed."""
     import dataclasses
 
     from scipy.integrate import quad
+
+    import gqcar.steptests as steptests
 
     rec = dataclasses.replace(RECORDINGS[0], force_noise=0.0, displacement_noise_m=0.0)
     dt = 1.0 / rec.rate_hz
@@ -214,16 +215,45 @@ def test_100hz_g11_miss_is_the_rise_inside_one_sample(ref, car):
     delay = dt - area / unit(dt)
     assert delay == pytest.approx(2.9e-3, abs=0.05e-3)
     clean = rec.tests(ref)
-    g_hold = g_ii_error(fit_step_tests(clean, 4).model, ref, car)
+    assert all(t.rises_in_first_interval for t in clean)
+    g_default = g_ii_error(fit_step_tests(clean, 4).model, ref, car)
+    default = steptests.FIRST_INTERVAL_RISE_FRACTION
+    try:
+        steptests.FIRST_INTERVAL_RISE_FRACTION = 0.5  # the plain hold
+        g_hold = g_ii_error(fit_step_tests(clean, 4).model, ref, car)
+    finally:
+        steptests.FIRST_INTERVAL_RISE_FRACTION = default
     moved = []
     for t in clean:
         f = np.array(t.force_N)
         f[0] = (2.0 * area / dt - unit(dt)) * rec.force_N
         moved.append(dataclasses.replace(t, force_N=f))
-    g_area = g_ii_error(fit_step_tests(StepTests(tuple(moved)), 4).model, ref, car)
+    steptests.FIRST_INTERVAL_RISE_FRACTION = 0.5  # keep the area-true sample as it is
+    try:
+        g_area = g_ii_error(fit_step_tests(StepTests(tuple(moved)), 4).model, ref, car)
+    finally:
+        steptests.FIRST_INTERVAL_RISE_FRACTION = default
     omega_heave = 13.85
     assert g_hold == pytest.approx(omega_heave * (dt / 2 - delay), rel=0.25)
     assert g_hold > G_TOL > 0.005 > g_area
+    assert g_default < omega_heave * abs(dt * default - delay) + 0.005
+
+
+@pytest.mark.validation
+@pytest.mark.parametrize("rise_ms", [3, 7])
+@pytest.mark.parametrize("overshoot", [0.0, 0.10])
+def test_100hz_actuators_rising_inside_the_first_interval(ref, car, rise_ms, overshoot):
+    """Rises of 3-7 ms with 0-10 % overshoot at 100 Hz all end their 10-90 % rise inside
+    the first interval; the defaults still recover the body modes within 1 % and G_11
+    within 3 % (the plain hold misses G_11 by 5.0 % at 3 ms; data/README.md)."""
+    import dataclasses
+
+    rec = dataclasses.replace(RECORDINGS[0], rise_time_s=1e-3 * rise_ms, overshoot=overshoot)
+    tests = rec.tests(ref)
+    assert all(t.rises_in_first_interval for t in tests)
+    ident = fit_step_tests(tests)
+    assert np.all(np.abs(body_mode_errors(ident.fit.poles, ref)) < BODY_TOL)
+    assert g_ii_error(ident.model, ref, car) < G_TOL
 
 
 @pytest.mark.validation

@@ -414,3 +414,31 @@ def test_rise_inside_one_sample_is_not_resolved():
         assert StepTest("FL", t, np.zeros((4, t.size)), f).rise_resolved is resolved
     t = grid(100.0)
     assert StepTest("FL", t, np.zeros((4, t.size)), F).rise_resolved  # an ideal step
+
+
+def test_rise_inside_the_first_interval_is_centred_at_a_third():
+    """A rise that ends inside (0, dt): the step-instant sample fed to the fit gives the
+    hold over (0, dt) the area of a step of u1 at dt / 3, ``dt (u0 + u1) / 2 = u1 (dt -
+    dt / 3)`` (trapezoid rule, exact for the hold), every other sample unchanged; the
+    first-order lag of the same 10-90 % rise (centroid tau = rise / ln 9 = 2.3 ms) and
+    the critically damped one (2.9 ms) both lie within dt / 3 = 3.3 ms +- 1.1 ms.  A rise
+    spanning samples, a delayed rise and an ideal step keep their samples."""
+    t, f = hydraulic(100.0, 0.005, 1e-4, sag=0.0, noise=0.0)
+    test = StepTest("FL", t, np.zeros((4, t.size)), f)
+    assert test.rises_in_first_interval and not test.rise_resolved
+    u = fit_input_history(test, "samples")
+    dt = t[1]
+    assert np.trapezoid(u[:2], t[:2]) == pytest.approx(f[1] * (dt - dt / 3), rel=1e-12)
+    np.testing.assert_array_equal(u[1:], f[1:])
+    np.testing.assert_array_equal(fit_input_history(test)[0], u[0])  # either mode
+    lag_centroid = 0.005 / math.log(9.0)
+    zeta, wn = actuator(0.005, 1e-4)
+    for c in (lag_centroid, 2 * zeta / wn):  # mean delays of the two actuators
+        assert abs(c - dt / 3) < 1.1e-3
+    for rate, kw in ((1000.0, {}), (100.0, {"delay_s": 0.02})):
+        t, f = hydraulic(rate, 0.005, 1e-4, sag=0.0, noise=0.0, **kw)
+        other = StepTest("FL", t, np.zeros((4, t.size)), f)
+        assert not other.rises_in_first_interval
+        np.testing.assert_array_equal(fit_input_history(other, "samples"), f)
+    ideal = StepTest("FL", grid(100.0), np.zeros((4, grid(100.0).size)), F)
+    assert ideal.rise_resolved and not ideal.rises_in_first_interval

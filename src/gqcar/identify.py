@@ -85,7 +85,13 @@ from expfit.result import order_selection_lines
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
 from gqcar.modal import ModalModel
-from gqcar.steptests import INPUT_MODELS, SETTLED_FORCE_MODELS, StepTests, fit_input_history
+from gqcar.steptests import (
+    FIRST_INTERVAL_RISE_FRACTION,
+    INPUT_MODELS,
+    SETTLED_FORCE_MODELS,
+    StepTests,
+    fit_input_history,
+)
 from gqcar.uncertainty import model_covariance
 
 __all__ = [
@@ -575,12 +581,16 @@ def fit_step_tests(
     unresolved = [
         t.excited for t in tests if input_of[t.excited] == "measured" and not t.rise_resolved
     ]
+    first_interval = [
+        t.excited for t in tests if t.excited in unresolved and t.rises_in_first_interval
+    ]
     info = {
         "n_pairs_requested": n_pairs,
         "residual_pairs": [int(k) for k in np.flatnonzero(residual_pairs(result))],
         "input_model": {e: input_of[e] for e in excited},
         "sources": sorted({t.source for t in tests}),
         "rise_unresolved": unresolved,
+        "rise_in_first_interval": first_interval,
     }
     if half:
         info["assembled_from_half"] = True
@@ -617,19 +627,36 @@ def fit_step_tests(
     if input == "measured" and not any_measured:
         notes.append("every force is an ideal step (constant within its noise): fitted as steps")
     if unresolved:
-        # The samples do not say when inside one interval the force rose; the hold takes the
-        # ramp's middle.  Free residues absorb the timing error, so the poles stay right but
-        # |H| near a mode of omega is uncertain by up to omega dt / 2 (StepTest.rise_resolved).
-        dt = max(t.dt_s for t in tests if t.excited in unresolved)
+        # The samples do not say when inside one interval the force rose.  Free residues
+        # absorb the timing error (a rotation e^{-p d} of every residue), so the poles stay
+        # right but |H| near a mode of omega errs by about omega d: up to omega dt / 2 with
+        # the hold's ramp, omega dt / 3 for a rise inside the first interval, whose start
+        # is the step instant (steptests.FIRST_INTERVAL_RISE_FRACTION).
         in_band = np.asarray(model.omega)[~residual_pairs(result)]
-        worst = float(np.max(in_band)) * dt / 2.0 if in_band.size else 0.0
-        notes.append(
-            f"the force of {', '.join(unresolved)} rises from 10 % to 90 % between two "
-            f"samples: when it rose inside that {dt * 1e3:.3g} ms is unknown, so |H| near a "
-            f"mode of omega is uncertain by up to omega dt / 2 ({100 * worst:.2g} % at the "
-            "highest mode of the band); record faster, or with an actuator rise spanning at "
-            "least two samples"
-        )
+        top = float(np.max(in_band)) if in_band.size else 0.0
+        for which, frac, how in (
+            (
+                first_interval,
+                FIRST_INTERVAL_RISE_FRACTION,
+                "inside the first interval, so it is taken as centred at dt / 3",
+            ),
+            (
+                [e for e in unresolved if e not in first_interval],
+                0.5,
+                "later than the step instant, so the hold's ramp (centred at dt / 2) is kept",
+            ),
+        ):
+            if not which:
+                continue
+            dt = max(t.dt_s for t in tests if t.excited in which)
+            bound = max(frac, 0.5 - frac)  # the centroid lies in (0, dt / 2]
+            notes.append(
+                f"the force of {', '.join(which)} rises from 10 % to 90 % between two "
+                f"samples, {how}: when it rose inside that {dt * 1e3:.3g} ms is not in the "
+                f"samples, so |H| near a mode of omega is uncertain by about omega dt "
+                f"x {bound:.2g} ({100 * top * dt * bound:.2g} % at the highest mode of the "
+                "band); record faster, or with an actuator rise spanning at least two samples"
+            )
     cons = {
         "input": input,
         "settled_force": settled_force if any_measured else None,

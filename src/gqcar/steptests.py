@@ -521,17 +521,32 @@ class StepTest:
         """False when the force passes from under 10 % to over 90 % of the step between
         two consecutive samples (an ideal step counts as resolved: it is modelled as one).
 
-        The samples then do not say when inside that interval the force rose; the
-        measured-force fit's first-order hold takes the linear ramp, i.e. a step at
-        the interval's middle.  A delay ``d`` of the input rotates every residue by
-        ``e^{-p d}``, which the free residues absorb, so the poles stay right but the
-        receptance near a mode of ``omega`` is uncertain by up to ``omega dt / 2``.
+        The samples then do not say when inside that interval the force rose.  A
+        timing error ``d`` of the input rotates every residue by ``e^{-p d}``, which the
+        residues absorb, so the poles stay right but the receptance near a mode of
+        ``omega`` errs by about ``omega d``: up to ``omega dt / 2`` where the first-order
+        hold's ramp (a step at the interval's middle) is kept, ``omega dt / 3`` for a
+        rise inside the first interval (:attr:`rises_in_first_interval`).
         """
         if self.is_ideal_step:
             return True
         g = np.asarray(self.force_N, float) / self.step_force_N
         k90 = int(np.flatnonzero(g >= 0.9)[0])
         return bool(np.any(g[:k90] > 0.1))
+
+    @property
+    def rises_in_first_interval(self) -> bool:
+        """True when the whole 10-90 % rise lies in ``(0, dt)``: under 10 % of the step
+        at the step instant ``time_s = 0``, over 90 % one sample later.
+
+        Then the rise is known to *start* at the first sample (the step instant) and to
+        end before the second, and :func:`fit_input_history` places its effective time
+        at ``FIRST_INTERVAL_RISE_FRACTION * dt`` instead of the hold's ``dt / 2``.
+        """
+        if self.is_ideal_step or self.time_s.size < 2:
+            return False
+        g = np.asarray(self.force_N, float) / self.step_force_N
+        return bool(g[0] < 0.1 and g[1] >= 0.9)
 
     @property
     def receptance_m_per_N(self) -> np.ndarray:
@@ -661,14 +676,49 @@ def fit_input_history(test: StepTest, settled_force: str = "trend") -> np.ndarra
     :func:`line_start` on (where the force is that line to within its noise, by a
     whiteness test), so the noise enters there only through the line's two
     coefficients; before it (the rise, the actuator's ringing) the samples are used.
+
+    A rise inside the first interval (:attr:`StepTest.rises_in_first_interval`) gets
+    the step-instant sample of :func:`first_interval_sample` in either mode: the hold
+    between the first two samples then has the area of a rise centred at ``dt / 3``
+    (:data:`FIRST_INTERVAL_RISE_FRACTION`), not that of the ramp over the whole
+    interval (``dt / 2``).
     """
     f = np.asarray(test.force_N, float).copy()
-    if settled_force == "samples":
-        return f
-    t = np.asarray(test.time_s, float) - float(test.time_s[0])
-    k = line_start(test)
-    if t.size - k < 3:
-        return f
-    a, b, tm = _line(t[k:], f[k:])
-    f[k:] = a + b * (t[k:] - tm)
+    if settled_force != "samples":
+        t = np.asarray(test.time_s, float) - float(test.time_s[0])
+        k = line_start(test)
+        if t.size - k >= 3:
+            a, b, tm = _line(t[k:], f[k:])
+            f[k:] = a + b * (t[k:] - tm)
+    if test.rises_in_first_interval:
+        f[0] = first_interval_sample(f[1])
     return f
+
+
+FIRST_INTERVAL_RISE_FRACTION = 1.0 / 3.0
+"""Effective time of a rise inside the first sample interval, as a fraction of ``dt``.
+
+A force ``u`` that rises from 0 at the step instant and reaches ``u1`` inside the first
+interval drives every mode, to first order in ``p dt``, like an ideal step of ``u1`` at
+its area centroid ``c = integral_0^dt (1 - u / u1) dt``; a centroid error ``d`` rotates
+every residue by ``e^{-p d}`` (a phase error of about ``omega d`` in the receptance, which
+the cost cannot see: the residues absorb it).  The samples fix only that the rise starts
+at 0 and has passed 90 % by ``dt``: a rise of a symmetric shape (linear ramp, raised
+cosine, S-curve) that ends at ``tau <= dt`` has ``c = tau / 2`` and a concave one (a
+first-order lag) less, so ``c`` lies in ``(0, dt / 2]`` (a little more when ``u1`` is
+still short of the overshoot peak).  The first-order hold's ramp over the whole interval
+takes the slowest end, ``dt / 2``.  ``dt / 3`` keeps the error within about ``dt / 3``
+over the whole range; over second-order actuators of 3-7 ms rise and 0-10 % overshoot
+sampled at 100 Hz it gives the smallest worst G_11 error of the fractions tried (the
+table and its command are in ``data/README.md``).
+"""
+
+
+def first_interval_sample(u1: float) -> float:
+    """The step-instant input sample that gives the hold's first interval the area of a
+    rise centred at ``FIRST_INTERVAL_RISE_FRACTION * dt`` and ending at ``u1``.
+
+    The hold's area over ``(0, dt)`` is ``dt (u0 + u1) / 2``; that of the rise is
+    ``u1 (dt - c)``; equal for ``u0 = u1 (1 - 2 c / dt)`` (``u1 / 3`` for ``c = dt / 3``).
+    """
+    return float(u1) * (1.0 - 2.0 * FIRST_INTERVAL_RISE_FRACTION)
