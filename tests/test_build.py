@@ -41,35 +41,16 @@ def exact_vehicle_modes(body: dict, car, Dc: np.ndarray | None = None):
     """Poles and FL..RR unsprung kinetic-energy shares of the synthetic full car (no chain).
 
     The body of ``test_receptance.py`` assembled directly with the new suspension,
-    unsprung masses and tyres (as ``test_chain.exact_chain``); ``Dc``: a static compliance
-    behind massless attachment nodes, where the suspension is swapped.  The poles are
+    unsprung masses and tyres (``full_car_matrices``, as for ``test_chain.exact_chain``);
+    ``Dc``: a static compliance behind massless attachment nodes, where the suspension
+    is swapped.  The poles are
     the finite generalized eigenvalues of ``s^2 M + s C + K``; each pair's energy share
     ``m_u |v_u|^2 / sum m |v|^2`` names the corner whose hop it is.
     """
     import scipy.linalg as sla
 
-    M, E, n = body["M"], body["E"], body["n"]
-    kn = car.suspension.stiffness_N_per_m.per_corner()
-    cn = car.suspension.damping_Ns_per_m.per_corner()
-    mu = car.unsprung.mass_kg.per_corner()
-    kt = car.unsprung.tyre_stiffness_N_per_m.per_corner()
-    ct = car.unsprung.tyre_damping_Ns_per_m.per_corner()
-    Z = np.zeros
-    if Dc is None:
-        K, C = syn.with_suspension(body, kn, cn)
-        Mq, Kq, Cq, Ey, nq = M, K, C, E, n
-    else:
-        ko = car.test.stiffness_N_per_m.per_corner()
-        co = car.test.damping_Ns_per_m.per_corner()
-        K, C = syn.with_suspension(body, ko, co)
-        KD = np.linalg.solve(Dc, np.eye(4))
-        Mq = np.block([[M, Z((n, 4))], [Z((4, n)), Z((4, 4))]])
-        Kq = np.block([[K + E @ KD @ E.T, -E @ KD], [-KD @ E.T, KD + np.diag(kn - ko)]])
-        Cq = np.block([[C, Z((n, 4))], [Z((4, n)), np.diag(cn - co)]])
-        Ey, nq = np.vstack([Z((n, 4)), np.eye(4)]), n + 4
-    Mf = np.block([[Mq, Z((nq, 4))], [Z((4, nq)), np.diag(mu)]])
-    Kf = np.block([[Kq, -Ey @ np.diag(kn)], [-np.diag(kn) @ Ey.T, np.diag(kn + kt)]])
-    Cf = np.block([[Cq, -Ey @ np.diag(cn)], [-np.diag(cn) @ Ey.T, np.diag(cn + ct)]])
+    fc = syn.full_car_matrices(body, car, Dc)
+    Mf, Kf, Cf, nq, Z = fc["Mf"], fc["Kf"], fc["Cf"], fc["nq"], np.zeros
     N = Mf.shape[0]
     lam, V = sla.eig(
         np.block([[Z((N, N)), np.eye(N)], [-Kf, -Cf]]),

@@ -56,37 +56,21 @@ def exact_chain(body: dict, car, s: np.ndarray, stage: str, Dc: np.ndarray | Non
     and massless attachment nodes y, where forces act, displacements are
     measured and the suspension is swapped (the test suspension stays on the body).
     """
-    M, E, n = body["M"], body["E"], body["n"]
-    ko = car.test.stiffness_N_per_m.per_corner()
-    co = car.test.damping_Ns_per_m.per_corner()
-    kn = car.suspension.stiffness_N_per_m.per_corner()
-    cn = car.suspension.damping_Ns_per_m.per_corner()
-    mu = car.unsprung.mass_kg.per_corner()
-    kt = car.unsprung.tyre_stiffness_N_per_m.per_corner()
-    ct = car.unsprung.tyre_damping_Ns_per_m.per_corner()
-    Z = np.zeros
-    if Dc is None:
-        K, C = syn.with_suspension(body, kn, cn)
-        Mq, Kq, Cq, Ey = M, K, C, E  # the nodes are the body points
-        nq = n
-    else:
-        K, C = syn.with_suspension(body, ko, co)
-        KD = np.linalg.solve(Dc, np.eye(4))  # stiffness of the series compliance
-        Mq = np.block([[M, Z((n, 4))], [Z((4, n)), Z((4, 4))]])
-        Kq = np.block([[K + E @ KD @ E.T, -E @ KD], [-KD @ E.T, KD + np.diag(kn - ko)]])
-        Cq = np.block([[C, Z((n, 4))], [Z((4, n)), np.diag(cn - co)]])
-        nq = n + 4
-        Ey = np.vstack([Z((n, 4)), np.eye(4)])
-    out = []
+    fc = syn.full_car_matrices(body, car, Dc)
+    Mq, Kq, Cq, Ey, nq = (fc[k] for k in ("Mq", "Kq", "Cq", "Ey", "nq"))
+    kn, cn, kt, ct, Z = fc["kn"], fc["cn"], fc["kt"], fc["ct"], np.zeros
     if stage in ("Hf", "Hn"):
-        for sk in s:
-            rhs = Ey if stage == "Hf" else Ey @ np.diag(kn + sk * cn)
-            out.append(Ey.T @ np.linalg.solve(Kq + sk * Cq + sk**2 * Mq, rhs))
-        return np.stack(out)
-    Mf = np.block([[Mq, Z((nq, 4))], [Z((4, nq)), np.diag(mu)]])
-    Kf = np.block([[Kq, -Ey @ np.diag(kn)], [-np.diag(kn) @ Ey.T, np.diag(kn + kt)]])
-    # Kq, Cq already carry the new suspension at the nodes (its y-y entries)
-    Cf = np.block([[Cq, -Ey @ np.diag(cn)], [-np.diag(cn) @ Ey.T, np.diag(cn + ct)]])
+        return np.stack(
+            [
+                Ey.T
+                @ np.linalg.solve(
+                    Kq + sk * Cq + sk**2 * Mq, Ey if stage == "Hf" else Ey @ np.diag(kn + sk * cn)
+                )
+                for sk in s
+            ]
+        )
+    Mf, Kf, Cf = fc["Mf"], fc["Kf"], fc["Cf"]
+    out = []
     for sk in s:
         rhs = np.vstack([Z((nq, 4)), np.diag(kt + sk * ct)])
         q = np.linalg.solve(Kf + sk * Cf + sk**2 * Mf, rhs)

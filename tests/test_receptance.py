@@ -58,6 +58,42 @@ def with_suspension(body: dict, k: np.ndarray, c: np.ndarray) -> tuple[np.ndarra
     return body["Kb"] + E @ np.diag(k) @ E.T, body["Cb"] + E @ np.diag(c) @ E.T
 
 
+def full_car_matrices(body: dict, car, Dc: np.ndarray | None = None) -> dict:
+    """The synthetic full car: the body on the new suspension, unsprung masses, tyres.
+
+    ``Dc``: a static compliance [point, excited] in series between the body points and
+    massless attachment nodes y, where forces act, displacements are measured and the
+    suspension is swapped (the test suspension stays on the body).  Returns the
+    nodal system ``(Mq, Kq, Cq)`` seen at the nodes ``Ey`` (``nq`` coordinates), the
+    full system ``(Mf, Kf, Cf)`` with the four unsprung coordinates last, and the new
+    suspension and tyre per corner (``kn, cn, kt, ct``), SI units.
+    """
+    M, E, n = body["M"], body["E"], body["n"]
+    kn = car.suspension.stiffness_N_per_m.per_corner()
+    cn = car.suspension.damping_Ns_per_m.per_corner()
+    mu = car.unsprung.mass_kg.per_corner()
+    kt = car.unsprung.tyre_stiffness_N_per_m.per_corner()
+    ct = car.unsprung.tyre_damping_Ns_per_m.per_corner()
+    Z = np.zeros
+    if Dc is None:
+        K, C = with_suspension(body, kn, cn)
+        Mq, Kq, Cq, Ey, nq = M, K, C, E, n  # the nodes are the body points
+    else:
+        ko = car.test.stiffness_N_per_m.per_corner()
+        co = car.test.damping_Ns_per_m.per_corner()
+        K, C = with_suspension(body, ko, co)
+        KD = np.linalg.solve(Dc, np.eye(4))  # stiffness of the series compliance
+        Mq = np.block([[M, Z((n, 4))], [Z((4, n)), Z((4, 4))]])
+        Kq = np.block([[K + E @ KD @ E.T, -E @ KD], [-KD @ E.T, KD + np.diag(kn - ko)]])
+        Cq = np.block([[C, Z((n, 4))], [Z((4, n)), np.diag(cn - co)]])
+        Ey, nq = np.vstack([Z((n, 4)), np.eye(4)]), n + 4
+    # Kq, Cq already carry the new suspension at the nodes (its y-y entries)
+    Mf = np.block([[Mq, Z((nq, 4))], [Z((4, nq)), np.diag(mu)]])
+    Kf = np.block([[Kq, -Ey @ np.diag(kn)], [-np.diag(kn) @ Ey.T, np.diag(kn + kt)]])
+    Cf = np.block([[Cq, -Ey @ np.diag(cn)], [-np.diag(cn) @ Ey.T, np.diag(cn + ct)]])
+    return dict(Mq=Mq, Kq=Kq, Cq=Cq, Ey=Ey, nq=nq, Mf=Mf, Kf=Kf, Cf=Cf, kn=kn, cn=cn, kt=kt, ct=ct)
+
+
 def exact_modal_model(M: np.ndarray, C: np.ndarray, K: np.ndarray, E: np.ndarray) -> ModalModel:
     """Exact residue form of ``M q'' + C q' + K q = E f`` at E^T q (no static term).
 
