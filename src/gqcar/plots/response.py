@@ -37,8 +37,11 @@ def _save(fig, path):
 
 
 def _bode_step_axes(title: str):
-    fig = style.figure(figsize=(11.0, 5.6))
-    gs = fig.add_gridspec(2, 2, width_ratios=(1.25, 1.0), hspace=0.08, wspace=0.25)
+    # constrained layout fits the labels inside the figure, so the image is drawn once
+    # (a "tight" bounding box at save time would draw it twice)
+    fig = style.figure(figsize=(11.0, 5.6), layout="constrained")
+    fig.get_layout_engine().set(hspace=0.0, wspace=0.04)
+    gs = fig.add_gridspec(2, 2, width_ratios=(1.25, 1.0))
     ax_mag = fig.add_subplot(gs[0, 0])
     ax_ph = fig.add_subplot(gs[1, 0], sharex=ax_mag)
     ax_step = fig.add_subplot(gs[:, 1])
@@ -179,7 +182,7 @@ def _orders_figure(result, orders, f_hz):
 
     f = np.asarray(f_hz, float)
     s = 2j * np.pi * f
-    fig = style.figure(figsize=(11.0, 4.6))
+    fig = style.figure(figsize=(11.0, 4.6), layout="constrained")
     ax, ax_h = fig.subplots(1, 2, gridspec_kw={"width_ratios": (1.6, 1)})
     ax.loglog(
         f,

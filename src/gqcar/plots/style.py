@@ -39,8 +39,10 @@ RC = {
     "lines.markersize": 3.5,
     "axes.spines.top": False,
     "axes.spines.right": False,
-    "savefig.bbox": "tight",
 }
+"""The report style.  No ``savefig.bbox = "tight"``: every figure has a constrained
+layout, which keeps its labels inside, and a tight box would draw each image twice
+(measured: a third of the demo's figure time)."""
 FORMATS = ("png", "pdf", "svg")
 """Image formats written (from the file's suffix)."""
 
