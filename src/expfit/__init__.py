@@ -30,7 +30,7 @@ Layout (imports point one way): ``basis``/``stepbasis`` -> ``problem`` ->
 
 from expfit._numerics import in_numerics, numerics
 from expfit.api import fit
-from expfit.diagnostics import residual_pairs
+from expfit.diagnostics import aliased_pairs, residual_pairs
 from expfit.estimate import InitialEstimate, initial_estimate
 from expfit.rank_one import refine_rank_one
 from expfit.refit import BatchRefit, GradientRefit, refit, refit_batch
@@ -58,6 +58,7 @@ __all__ = [
     "refine_rank_one",
     "refit_batch",
     "residual_pairs",
+    "aliased_pairs",
     "residues_from_step_coefficients",
     "step_basis",
     "step_coefficients",

@@ -269,6 +269,15 @@ def residual_pairs(fit) -> np.ndarray:
     )
 
 
+def aliased_pairs(fit) -> np.ndarray:
+    """Boolean mask of the residual pairs at the Nyquist bound (``omega / (pi/T)`` above
+    :data:`OMEGA_NYQUIST_RATIO`, pairs ordered by omega): a negative real z-plane pole,
+    whose ``omega`` is not a frequency (every ``pi/T + 2 pi k/T`` gives the same samples),
+    so that its continuous-time response between the samples is not determined."""
+    dt = max(float(t[1] - t[0]) for t in fit.times)
+    return np.asarray(fit.omega, float) / (np.pi / dt) > OMEGA_NYQUIST_RATIO
+
+
 def joint_covariance_traced(
     A,
     basis,

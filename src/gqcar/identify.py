@@ -80,7 +80,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import expfit
-from expfit import FitFlag, FitResult, ResidualPairs, ResidueModel, residual_pairs
+from expfit import FitFlag, FitResult, ResidualPairs, ResidueModel, aliased_pairs, residual_pairs
 from expfit.result import order_selection_lines
 from gqcar.corners import CORNERS
 from gqcar.errors import InputError
@@ -587,6 +587,8 @@ def fit_step_tests(
     info = {
         "n_pairs_requested": n_pairs,
         "residual_pairs": [int(k) for k in np.flatnonzero(residual_pairs(result))],
+        # folded into the static compliance for the chain (gqcar.aliased)
+        "aliased_pairs": [int(k) for k in np.flatnonzero(aliased_pairs(result))],
         "input_model": {e: input_of[e] for e in excited},
         "sources": sorted({t.source for t in tests}),
         "rise_unresolved": unresolved,
@@ -616,7 +618,8 @@ def fit_step_tests(
         notes.append(
             f"pair(s) {which} (numbered by omega): residual pair(s), the sampled trace of modes "
             "above the band (omega at 0 or pi/T, or a decay faster than the sampling); kept "
-            "in H, not modes of the band: the bound warnings about them are expected"
+            "in H (a pair at pi/T as its static share: its omega is not a frequency), not "
+            "modes of the band: the bound warnings about them are expected"
         )
     if FitFlag.RANK_ONE_REJECTED in result.flags:
         why = result.info.get("rank_one_rejected", {}).get("reason", "")

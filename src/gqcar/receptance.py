@@ -29,6 +29,7 @@ from typing import Literal
 
 import numpy as np
 
+from gqcar.aliased import fold_aliased_pairs
 from gqcar.lti.statespace import StateSpace
 from gqcar.modal import ModalModel
 
@@ -44,9 +45,10 @@ def initial_values(model: ModalModel) -> tuple[np.ndarray, np.ndarray]:
 def receptance_frequency_response(model: ModalModel, s: np.ndarray) -> np.ndarray:
     """H(s) of eq. (6-7) at complex points ``s``: shape (len(s), 4, 4), ``H[k, p, e]``.
 
-    Pointwise evaluation of the residue form, valid for every model.
+    Pointwise evaluation of the residue form, valid for every model; aliased pairs
+    enter as their static share (:func:`gqcar.aliased.fold_aliased_pairs`).
     """
-    return model.receptance(s)
+    return fold_aliased_pairs(model).receptance(s)
 
 
 def _modal_realisation(
@@ -106,12 +108,15 @@ def receptance_state_space(
     mechanical H (rank-one residues of distinct modes), an approximation of
     relative size ``rank_rtol`` otherwise.
 
+    Aliased pairs enter as their static share (:func:`gqcar.aliased.fold_aliased_pairs`).
+
     Raises:
         ValueError: ``outputs="both"`` for a model with a static compliance
             (the velocity output ``s H(s)`` is then improper).
     """
     if outputs not in ("both", "displacement"):
         raise ValueError(f"outputs must be 'both' or 'displacement', got {outputs!r}")
+    model = fold_aliased_pairs(model)
     A, B, Cx = _modal_realisation(model, rank_rtol)
     Dx = model.static_compliance_m_per_N.T.copy()
     if outputs == "displacement":

@@ -78,6 +78,7 @@ import numpy as np
 import scipy.linalg
 
 from expfit import in_numerics
+from gqcar.aliased import aliased_pair_indices, fold_aliased_pairs, fold_theta
 from gqcar.corners import CORNERS, corner_index
 from gqcar.errors import InputError
 from gqcar.hop import full_order_wheel_hop_mode
@@ -1136,6 +1137,20 @@ def propagate(
     if isinstance(covariance, ModelCovariance) and covariance.rank_deficient:
         flags.add(UncertaintyFlag.RANK_DEFICIENT)
     L = covariance.axes if isinstance(covariance, ModelCovariance) else _axes(cov)
+    aliased = aliased_pair_indices(model)
+    if aliased.size:
+        # the chain sees aliased pairs as their static share (gqcar.aliased); their poles
+        # are residual pairs, held below before the fold maps the axes
+        held = residual_pair_indices(model)
+        L = conditioned_axes(L, np.concatenate([held, j + held]))
+        L[held] = 0.0
+        L[j + held] = 0.0
+        theta0, J = fold_theta(theta0, j, aliased)
+        L = J @ L
+        model = fold_aliased_pairs(model)
+        sigma, omega, r, D = modal_arrays(model)
+        j = sigma.size
+        cov = L @ L.T
     held = residual_pair_indices(model)
     if held.size:
         # A residual pair (omega at 0 or pi/T, or a decay the sampling does not resolve) is
