@@ -223,3 +223,53 @@ def test_mutation_check_sites_follow_its_documented_operators(tmp_path, capsys, 
         ["return None", "return x * 2.0 - 1", "return x / 2.0 + 1", "return x * 4.0 + 1",
          "return x * 2.0 + 2"]
     )  # fmt: skip
+
+
+def _three_scales() -> tuple[StateSpace, np.ndarray]:
+    """Three decoupled first-order modes of very different gains, and their Hankel
+    singular values computed independently: ``sqrt(eig(Wc Wo))`` from scipy's Lyapunov
+    solver (not the square-root method of the module)."""
+    import scipy.linalg
+
+    A = np.diag([-1.0, -10.0, -100.0])
+    B = np.array([[1.0], [1e-2], [1e-4]])
+    C = 1e3 * B.T  # sigma_1 far from 1: a threshold must scale with it
+    Wc = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
+    Wo = scipy.linalg.solve_continuous_lyapunov(A.T, -C.T @ C)
+    hsv = np.sort(np.sqrt(np.abs(np.linalg.eigvals(Wc @ Wo))))[::-1]
+    return StateSpace(A, B, C, np.zeros((1, 1))), hsv
+
+
+def test_hankel_singular_values_of_three_scales_and_of_no_state():
+    """The square-root method agrees with the Lyapunov route to rounding of each value
+    (about eps sigma_1 each); a system without states has
+    none (reduction.py line 162 returned one zero when mutated)."""
+    from gqcar.lti.reduction import hankel_singular_values
+
+    sys, hsv = _three_scales()
+    # both routes round at about eps sigma_1 (1e-13 absolute here)
+    np.testing.assert_allclose(hankel_singular_values(sys), hsv, rtol=1e-9, atol=1e-12)
+    static = StateSpace(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.eye(1))
+    assert hankel_singular_values(static).shape == (0,)
+
+
+def test_minimal_realisation_keeps_the_states_above_tol_times_the_largest():
+    """``minimal_realisation(sys, tol)`` keeps sigma_i > tol sigma_1.  With sigma ~ (500,
+    3e-3, 3e-8) and tol between sigma_3 / sigma_1 and sigma_3 / sigma_2, two states stay;
+    a threshold relative to sigma_2 (reduction.py line 281 mutated) would keep three.
+    Balanced truncation to the kept states errs by at most 2 sigma_3 (the bound)."""
+    from gqcar.lti.reduction import balancing_projection, minimal_realisation
+
+    sys, hsv = _three_scales()
+    r2, r3 = hsv[1] / hsv[0], hsv[2] / hsv[0]
+    tol = np.sqrt(r3 * (hsv[2] / hsv[1]))
+    assert r3 < tol < min(r2, hsv[2] / hsv[1])
+    red = minimal_realisation(sys, tol)
+    assert red.n_states == 2
+    s = 1j * np.geomspace(1e-2, 1e4, 50)
+    err = np.abs(red.frequency_response(s) - sys.frequency_response(s)).max()
+    assert err <= 2 * hsv[2] * (1 + 1e-3)  # the bound, to the rounding of sigma_3
+    # asking for all three at a relative tolerance above sigma_3 / sigma_1 says how many
+    # are numerically significant: two (reduction.py line 199)
+    with pytest.raises(ValueError, match=r"numerically minimal order 2 "):
+        balancing_projection(sys, 3, rtol=tol)

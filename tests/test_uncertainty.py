@@ -423,3 +423,45 @@ def test_conditioned_axes_give_the_schur_complement():
     assert np.allclose(got[0], 0.0, atol=1e-12 * np.sqrt(S[0, 0]))
     scale = np.sqrt(np.outer(np.diag(want), np.diag(want)))
     np.testing.assert_allclose(got[np.ix_(rest, rest)] / scale, want / scale, atol=1e-9)
+
+
+def test_half_set_rank_one_fit_has_its_covariance_and_result_its_errors(car):
+    """FL and RL tests only, rank-one residues (the default): a mirrored cell of the 4x4
+    model comes from the channel it mirrors, not from the cell's own recorded channel,
+    so the map from the fit's covariance must find that channel.  It used to raise,
+    MODEL.json got no covariance and RESULT.json no standard errors.  The mapped
+    covariance gives each body pole the fit's own standard errors, and the build's
+    uncertainty is available."""
+    from pathlib import Path
+
+    from gqcar.build import build
+    from gqcar.identify import fit_step_tests
+    from gqcar.io.steptest_csv import read_step_tests
+    from gqcar.steptests import StepTests
+
+    data = Path(__file__).resolve().parents[1] / "data" / "fox-hydraulic"
+    every = read_step_tests(data)
+    half = StepTests(tuple(t for t in every if t.excited in ("FL", "RL")))
+    ident = fit_step_tests(half)
+    assert ident.constraints["residues"] == "rank_one"
+    cov = U.model_covariance(ident)
+    s_sd, w_sd = cov.sigma_omega_std()
+    np.testing.assert_allclose(s_sd, ident.fit.sigma_se, rtol=1e-6)
+    np.testing.assert_allclose(w_sd, ident.fit.omega_se, rtol=1e-6)
+    res = build(ident.model, car, covariance=cov).to_result_json()["uncertainty"]
+    assert res["available"] and res["dc_gain_std"] > 0 and res["wheel_hop_hz_std"] > 0
+
+
+def test_result_without_covariance_keeps_the_uncertainty_fields(truth, car):
+    """No covariance: RESULT.json still has the contract's fields, |G_ii| on the grid
+    (the full-order G_ii's own frequency response) and null standard errors."""
+    from gqcar.build import build
+
+    _, _, model = truth
+    built = build(model, car)
+    u = built.to_result_json()["uncertainty"]
+    assert u["available"] is False and u["G_abs_std"] is None and u["dc_gain_std"] is None
+    f = np.asarray(u["freq_hz"])
+    g = built.G_ii.frequency_response(2j * np.pi * f)[:, 0, 0]
+    np.testing.assert_allclose(u["G_abs"], np.abs(g), rtol=1e-12)
+    assert {"freq_hz", "G_abs", "G_abs_std", "dc_gain_std", "wheel_hop_hz_std"} <= set(u)

@@ -768,6 +768,26 @@ class BuildResult:
         }
 
     # ------------------------------------------------------------- output
+    def _uncertainty_json(self) -> dict:
+        """RESULT.json ``uncertainty``: the propagated standard errors, or, where the
+        model came without a covariance, the same fields with |G_ii| and null errors
+        (``available`` false), so that the document always has its fields."""
+        if self.uncertainty is not None:
+            return {"available": True, **self.uncertainty.to_dict()}
+        from gqcar.uncertainty import default_frequency_grid
+
+        f = default_frequency_grid()
+        g = self.G_ii.frequency_response(2j * np.pi * f)[:, 0, 0]
+        return {
+            "available": False,
+            "reason": "the model has no parameter covariance (MODEL.json covariance is null)",
+            "freq_hz": f.tolist(),
+            "G_abs": np.abs(g).tolist(),
+            "G_abs_std": None,
+            "dc_gain_std": None,
+            "wheel_hop_hz_std": None,
+        }
+
     def to_result_json(self) -> dict:
         """RESULT.json (docs/formats.md section 5, plus poles, quarter car, settings)."""
         qc = self.quarter_car
@@ -799,7 +819,7 @@ class BuildResult:
             "full_order": self.full_order,
             "hankel_singular_values": [float(v) for v in self.hsv],
             "residualized_poles_rad_s": list(self.residualized),
-            "uncertainty": None if self.uncertainty is None else self.uncertainty.to_dict(),
+            "uncertainty": self._uncertainty_json(),
             "warnings": list(self.warnings),
             "flags": [w.flag.name for w in self.diagnostics],
             "diagnostics": [w.to_dict() for w in self.diagnostics],

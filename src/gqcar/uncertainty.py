@@ -605,13 +605,18 @@ def fit_to_model_map(identified) -> np.ndarray:
     r_fit = np.asarray(fit.residues, complex)
     for e in range(4):
         for p in range(4):
-            if (e, p) in chan:
-                c = chan[(e, p)]
-            else:
-                g = st.group_of(e, p)
-                c = next(chan[cell] for cell in st.groups[g] if cell in chan)
+            # the cell's own channel first, then the recorded channels tied to it: with
+            # rank-one residues a FL+RL half set ties by reciprocity only, and the 4x4
+            # assembly (section 9) takes a mirrored cell from the channel it mirrors
+            g = st.group_of(e, p)
+            tied = [chan[cell] for cell in st.groups[g] if cell in chan and cell != (e, p)]
+            candidates = ([chan[(e, p)]] if (e, p) in chan else []) + tied
             scale = np.max(np.abs(r_model[e, p])) or 1.0
-            if np.max(np.abs(r_fit[c] - r_model[e, p])) > 1e-8 * scale:
+            matching = [
+                c for c in candidates if np.max(np.abs(r_fit[c] - r_model[e, p])) <= 1e-8 * scale
+            ]
+            c = matching[0] if matching else candidates[0]
+            if not matching:
                 raise ValueError(
                     f"channel {labels[c]} does not reproduce cell {CORNERS[e]}->{CORNERS[p]} "
                     "of the model (residues differ): the map from the fit to the model is not "
