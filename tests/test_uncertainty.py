@@ -460,7 +460,8 @@ def test_result_without_covariance_keeps_the_uncertainty_fields(truth, car):
     _, _, model = truth
     built = build(model, car)
     u = built.to_result_json()["uncertainty"]
-    assert u["available"] is False and u["G_abs_std"] is None and u["dc_gain_std"] is None
+    assert u["available"] is False and u["dc_gain_std"] is None
+    assert u["G_abs_std"] == [None] * len(u["freq_hz"])
     f = np.asarray(u["freq_hz"])
     g = built.G_ii.frequency_response(2j * np.pi * f)[:, 0, 0]
     np.testing.assert_allclose(u["G_abs"], np.abs(g), rtol=1e-12)

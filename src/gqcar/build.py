@@ -783,7 +783,7 @@ class BuildResult:
             "reason": "the model has no parameter covariance (MODEL.json covariance is null)",
             "freq_hz": f.tolist(),
             "G_abs": np.abs(g).tolist(),
-            "G_abs_std": None,
+            "G_abs_std": [None] * f.size,
             "dc_gain_std": None,
             "wheel_hop_hz_std": None,
         }
