@@ -115,7 +115,11 @@ def test_demo_result_json_against_reference_vehicle(demo, reference):
     """RESULT.json against the exact G_11 of the reference vehicle (README accuracy table)."""
     _, _, out = demo
     vehicle, car = reference
-    res = json.loads((out / "RESULT.json").read_text())
+
+    def strict(token):  # NaN and Infinity are not JSON: a strict parser rejects them
+        raise AssertionError(f"RESULT.json holds {token}")
+
+    res = json.loads((out / "RESULT.json").read_text(), parse_constant=strict)
     assert res["wheel"] == "FL"
     # built like `gqcar build` of the MODEL.json: with the fit's covariance.  Noise-free
     # data fit to round-off, so the standard errors are tiny against the values

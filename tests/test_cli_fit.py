@@ -98,6 +98,11 @@ def test_simulate_half_round_trip(tmp_path, capsys):
         tests["RL"].displacement_m * 1000 / 950, exact["RL"].displacement_m, atol=1e-12
     )
     assert main(["simulate", "--offsets", "1,2", "-o", str(tmp_path / "x")]) == 2
+    # "all" is the four corners, as the help says; a negative first offset in = form
+    argv = ["simulate", "--corners", "all", "--offsets=-1.5,2,0.5,-3", "--duration", "0.5"]
+    assert main([*argv, "-o", str(tmp_path / "all")]) == 0
+    every = read_step_tests(tmp_path / "all")
+    assert [t.excited for t in every] == ["FL", "FR", "RL", "RR"] and not every.is_half
     assert "--offsets" in capsys.readouterr().err
     assert main(["simulate", "--dt", "-1", "-o", str(tmp_path / "x")]) == 2
     assert not (tmp_path / "x").exists()

@@ -518,6 +518,17 @@ class Sampling:
             )
 
 
+def _finite_json(v):
+    """``v`` with every non-finite float replaced by None (lists and dicts walked)."""
+    if isinstance(v, dict):
+        return {k: _finite_json(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_finite_json(x) for x in v]
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
 @dataclass(frozen=True, eq=False)
 class BuildResult:
     """Everything :func:`build` computed (SI units; transfer functions in m/m, s in rad/s).
@@ -773,7 +784,8 @@ class BuildResult:
         model came without a covariance, the same fields with |G_ii| and null errors
         (``available`` false), so that the document always has its fields."""
         if self.uncertainty is not None:
-            return {"available": True, **self.uncertainty.to_dict()}
+            # strict JSON: a standard error the linearisation cannot give is null, not NaN
+            return _finite_json({"available": True, **self.uncertainty.to_dict()})
         from gqcar.uncertainty import default_frequency_grid
 
         f = default_frequency_grid()

@@ -60,6 +60,8 @@ def _floats(text: str, what: str, count: int) -> list[float]:
 
 
 def _corners(text: str) -> tuple[str, ...]:
+    if text.strip().lower() == "all":
+        return CORNERS
     names = tuple(c.strip().upper() for c in text.split(","))
     for c in names:
         if c not in CORNERS:
@@ -98,7 +100,11 @@ def add_parser(subparsers) -> None:
         "--sag", type=float, default=0.0, help="linear force sag over the record, %% (0)"
     )
     p.add_argument("--pretrigger", type=float, default=0.0, help="pre-trigger duration, s (0)")
-    p.add_argument("--offsets", default=None, help="static offsets FL,FR,RL,RR in mm")
+    p.add_argument(
+        "--offsets",
+        default=None,
+        help="static offsets FL,FR,RL,RR in mm (a negative first one as --offsets=-1.5,2,0,1)",
+    )
     p.add_argument("--corners", default="FL,FR,RL,RR", help="excited corners (all, or FL,RL)")
     p.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
     p.add_argument("-o", "--output", required=True, help="output directory")
